@@ -1,0 +1,1 @@
+"""Rotordynamics finite-element model of engine and dynamometer drivelines (no ROS)."""

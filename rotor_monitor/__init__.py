@@ -1,0 +1,1 @@
+"""ROS 2 nodes and pure-Python cores that watch a running rig against its model."""

@@ -1,0 +1,61 @@
+"""Install rotor_model and rotor_monitor (colcon ament_python or pip)."""
+from setuptools import find_packages, setup
+
+PACKAGE = 'rotor_monitor'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', ['config/example_rig.yaml']),
+        ('share/' + PACKAGE + '/launch', []),
+    ],
+    package_data={'rotor_model': ['data/*'], 'rotor_monitor': ['data/*']},
+    include_package_data=True,
+    python_requires='>=3.11',
+    install_requires=[
+        'numpy>=1.26',
+        'scipy>=1.11',
+        'pyyaml>=6',
+        'pydantic>=2.5,<3',
+        'pint>=0.23',
+        'matplotlib>=3.8',
+        'python-can>=4.3',
+        'cantools>=39',
+        'rosbags>=0.10',
+        'rerun-sdk>=0.41,<0.42',
+        'pyuff>=2.4',
+        'tqdm>=4.66',
+    ],
+    extras_require={
+        'ros': [
+            'ros-kilted-rclpy',
+            'ros-kilted-common-interfaces',
+            'ros-kilted-diagnostic-msgs',
+            'ros-kilted-rmw-fastrtps-cpp',
+        ],
+        'test': [
+            'pytest>=7',
+            'ros-kilted-ament-flake8',
+            'ros-kilted-ament-pep257',
+        ],
+        'bench': [
+            'ross-rotordynamics==2.3.0',
+            'plotly<6',
+        ],
+    },
+    zip_safe=True,
+    maintainer='rotor_monitor developers',
+    maintainer_email='rotor-monitor@example.org',
+    description='Driveline rotordynamics predictions and live ROS 2 monitoring for test rigs.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'rotor-model = rotor_model.cli:main',
+        ],
+    },
+)
