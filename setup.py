@@ -1,4 +1,6 @@
 """Install rotor_model and rotor_monitor (colcon ament_python or pip)."""
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = 'rotor_monitor'
@@ -10,8 +12,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', ['config/example_rig.yaml']),
-        ('share/' + PACKAGE + '/launch', []),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.dbc')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
     ],
     package_data={'rotor_model': ['data/*'], 'rotor_monitor': ['data/*']},
     include_package_data=True,
@@ -41,6 +43,13 @@ setup(
             'pytest>=7',
             'ros-kilted-ament-flake8',
             'ros-kilted-ament-pep257',
+            'flake8>=7',
+            'flake8-builtins',
+            'flake8-comprehensions',
+            'flake8-docstrings',
+            'flake8-import-order',
+            'flake8-quotes',
+            'pydocstyle',
         ],
         'bench': [
             'ross-rotordynamics==2.3.0',
@@ -52,7 +61,6 @@ setup(
     maintainer_email='rotor-monitor@example.org',
     description='Driveline rotordynamics predictions and live ROS 2 monitoring for test rigs.',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'rotor-model = rotor_model.cli:main',

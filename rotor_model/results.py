@@ -1,0 +1,98 @@
+"""
+Result records shared by the analyses, the CLI and the ROS nodes.
+
+All quantities are SI (rad/s, Hz where the name says so); rpm only where the
+name says ``rpm``.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+FAMILIES = ('rigid', 'lateral', 'torsional', 'axial', 'body', 'coupled')
+WHIRLS = ('forward', 'backward', 'none')
+
+
+@dataclass
+class Mode:
+    """
+    One eigen-solution of eq. 11 at one running speed.
+
+    ``eigenvalue`` is λ = α + jω in rad/s; ``shape`` the complex displacement
+    part of the right eigenvector (ndof,), normalised to unit max modulus;
+    ``energy`` the fraction of modal strain+kinetic energy per family
+    (lateral, torsional, axial, body), summing to 1.
+    """
+
+    index: int
+    eigenvalue: complex
+    frequency_hz: float
+    damping_ratio: float
+    log_dec: float
+    whirl: str
+    family: str
+    is_rigid: bool
+    shape: np.ndarray = field(repr=False)
+    energy: dict = field(default_factory=dict)
+
+
+@dataclass
+class CriticalSpeed:
+    """
+    Intersection of a tracked mode with an order line (eq. 11 / API 684).
+
+    ``rpm`` is the reference-shaft speed; ``frequency_hz`` the natural
+    frequency there; margins in percent of the critical speed.
+    """
+
+    rpm: float
+    order: float
+    mode_index: int
+    frequency_hz: float
+    family: str
+    whirl: str
+    damping_ratio: float
+    amplification_factor: float
+    required_margin_pct: float
+    actual_margin_pct: float
+
+    def as_dict(self):
+        """Return the JSON record of the CLI contract."""
+        return {
+            'rpm': self.rpm, 'order': self.order, 'mode_index': self.mode_index,
+            'frequency_hz': self.frequency_hz, 'family': self.family,
+            'whirl': self.whirl, 'damping_ratio': self.damping_ratio,
+            'amplification_factor': self.amplification_factor,
+            'required_margin_pct': self.required_margin_pct,
+            'actual_margin_pct': self.actual_margin_pct,
+        }
+
+
+@dataclass
+class TrackedMode:
+    """
+    One mode followed across the Campbell speeds.
+
+    Arrays have shape (n_speeds,); ``family``/``whirl`` are the values at the
+    middle of the range (the label on the plot).
+    """
+
+    index: int
+    family: str
+    whirl: str
+    frequency_hz: np.ndarray
+    damping_ratio: np.ndarray
+
+
+@dataclass
+class CampbellResult:
+    """Campbell diagram: tracked modes against reference speed."""
+
+    speeds_rpm: np.ndarray
+    modes: list
+    orders: list
+    critical_speeds: list
+    operating_range_rpm: tuple
+
+    def frequencies_at(self, rpm):
+        """Natural frequencies (Hz) of every tracked mode at ``rpm``, interpolated."""
+        return np.array([np.interp(rpm, self.speeds_rpm, m.frequency_hz) for m in self.modes])

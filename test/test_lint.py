@@ -1,0 +1,24 @@
+"""ROS 2 linters over the whole package (ament_flake8, ament_pep257)."""
+import os
+
+from ament_flake8.main import main_with_errors as flake8_main
+from ament_pep257.main import main as pep257_main
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PATHS = [os.path.join(ROOT, d)
+         for d in ('rotor_model', 'rotor_monitor', 'launch', 'bench', 'test', 'setup.py')]
+
+
+@pytest.mark.linter
+def test_flake8():
+    """Every source file passes ament_flake8 (ROS 2 style)."""
+    rc, errors = flake8_main(argv=PATHS)
+    assert rc == 0, 'Found %d code style errors / warnings:\n' % len(errors) + '\n'.join(errors)
+
+
+@pytest.mark.linter
+def test_pep257():
+    """Every public function, class and module has a conforming docstring."""
+    rc = pep257_main(argv=PATHS)
+    assert rc == 0, 'Found docstring style errors'
