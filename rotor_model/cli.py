@@ -1,0 +1,48 @@
+"""
+The ``rotor-model`` command line.
+
+Each subcommand lives in a module listed in COMMANDS; the module's
+``register(subparsers)`` adds its parser and sets ``func=handler(args) -> int``.
+Errors a user can fix print one message and exit 2, never a traceback.
+"""
+import argparse
+import importlib
+import sys
+
+from rotor_model.errors import RotorModelError
+
+COMMANDS = (
+    'rotor_model.commands.validate',
+    'rotor_model.commands.modes',
+    'rotor_model.commands.campbell',
+    'rotor_model.commands.critical_speeds',
+)
+
+
+def build_parser():
+    """Return the argparse parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog='rotor-model',
+        description='Rotordynamics FE model of engine/dynamometer drivelines: modes, Campbell '
+                    'diagrams, critical speeds.')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    for name in COMMANDS:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv=None):
+    """Run the CLI; returns the process exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except RotorModelError as err:
+        print(f'rotor-model {args.command}: error: {err}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

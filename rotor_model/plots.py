@@ -1,0 +1,56 @@
+"""Campbell diagram plot (report figs. 18 and 22)."""
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+
+FAMILY_COLOURS = {'lateral': 'tab:blue', 'torsional': 'tab:red', 'axial': 'tab:green',
+                  'body': 'tab:purple', 'coupled': 'tab:orange', 'rigid': 'grey'}
+WHIRL_STYLES = {'forward': '-', 'backward': '--', 'none': '-.'}
+
+
+def plot_campbell(result, path, title=''):
+    """
+    Write the Campbell diagram of a CampbellResult to ``path`` (PNG).
+
+    Tracked modes coloured by family, dashed for backward whirl; order lines;
+    the operating range shaded; critical speeds marked.
+    """
+    fig, ax = plt.subplots(figsize=(10, 6.5), dpi=110)
+    rpm = result.speeds_rpm
+    top = 0.0
+    for mode in result.modes:
+        if mode.family == 'rigid':
+            continue
+        ax.plot(rpm, mode.frequency_hz, WHIRL_STYLES.get(mode.whirl, '-'),
+                color=FAMILY_COLOURS.get(mode.family, 'black'), lw=1.6)
+        top = max(top, float(mode.frequency_hz.max()))
+    top = 1.1 * top if top > 0 else 100.0
+    for order in result.orders:
+        ax.plot(rpm, order * rpm / 60.0, color='black', lw=0.8, alpha=0.6)
+        x_end = min(rpm[-1], top * 60.0 / order)
+        ax.annotate(f'{order:g}X', (x_end, order * x_end / 60.0), fontsize=8,
+                    xytext=(2, 2), textcoords='offset points')
+    low, high = result.operating_range_rpm
+    ax.axvspan(low, high, color='gold', alpha=0.15, label='operating range')
+    for c in result.critical_speeds:
+        ax.plot(c.rpm, c.frequency_hz, 'o', mfc='none',
+                mec='red' if c.required_margin_pct > 0 and c.actual_margin_pct
+                < c.required_margin_pct else 'black', ms=7)
+    handles = [plt.Line2D([], [], color=col, lw=2, label=fam) for fam, col in
+               FAMILY_COLOURS.items() if any(m.family == fam for m in result.modes)
+               and fam != 'rigid']
+    handles += [plt.Line2D([], [], color='black', ls=ls, label=f'{w} whirl')
+                for w, ls in WHIRL_STYLES.items() if w != 'none']
+    handles.append(plt.Line2D([], [], marker='o', ls='', mfc='none', mec='red',
+                              label='critical inside API 684 margin'))
+    ax.legend(handles=handles, loc='upper left', fontsize=8)
+    ax.set_xlim(rpm[0], rpm[-1])
+    ax.set_ylim(0, top)
+    ax.set_xlabel('reference shaft speed (rpm)')
+    ax.set_ylabel('natural frequency (Hz)')
+    ax.set_title(f'Campbell diagram — {title}' if title else 'Campbell diagram')
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
