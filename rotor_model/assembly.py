@@ -10,7 +10,7 @@ is an input: each shaft's gyroscopic and circulatory terms are scaled by its
 from dataclasses import dataclass, field
 
 import numpy as np
-from rotor_model import elements
+from rotor_model import components, elements
 from rotor_model.config import DIRECTIONS, station_of
 from rotor_model.errors import RotorModelError
 import scipy.sparse as sp
@@ -81,6 +81,7 @@ class RotorModel:
     def __init__(self, config, extra_stations=()):
         """Mesh and assemble ``config`` (a RigConfig), adding ``extra_stations`` as nodes."""
         self.config = config
+        components.check_gear_speed_ratios(config)
         self._mesh(extra_stations)
         self._assemble()
 
@@ -259,7 +260,8 @@ class RotorModel:
             g.add(self._node_dofs(node), ratio * disk.gyroscopic)
         for i, b in enumerate(cfg.bearings):
             node = self.node_of(b.at, f'bearings[{i}].at')
-            kb, cb = elements.bearing_matrix(b.k), elements.bearing_matrix(b.c)
+            kb = b.stiffness_scale * elements.bearing_matrix(b.k)
+            cb = elements.bearing_matrix(b.c)
             if b.to == 'ground':
                 k.add(self._node_dofs(node), kb)
                 c.add(self._node_dofs(node), cb)
@@ -277,29 +279,29 @@ class RotorModel:
             if a == b:
                 raise RotorModelError(f'couplings[{i}].between: both ends are the same node')
             dofs = np.concatenate([self._node_dofs(a), self._node_dofs(b)])
-            k.add(dofs, self._coupling_stiffness(cp))
+            k.add(dofs, cp.stiffness_scale * self._coupling_stiffness(cp, i))
             c.add(dofs, elements.two_node(elements.coupling_diagonal(cp.damping)))
         for body in cfg.bodies:
             dofs = self._body_dofs(body.name)
             m.add(dofs, elements.body_mass(body.mass, body.inertia))
-            for mount in body.mounts:
+            for j, mount in enumerate(body.mounts):
                 t = elements.rigid_point_map(np.array(mount.at) - np.array(body.center_of_gravity))
-                km = self._mount_stiffness(mount)
+                km = mount.stiffness_scale * self._mount_stiffness(
+                    mount, f'bodies[{body.name}].mounts[{j}]')
                 k.add(dofs, t.T @ km @ t)
                 c.add(dofs, t.T @ elements.mount_diagonal(mount.damping) @ t)
         self.M, self.C, self.K, self.G, self.Krd = (b.matrix() for b in (m, c, k, g, krd))
 
-    def _coupling_stiffness(self, coupling):
+    def _coupling_stiffness(self, coupling, index):
         if coupling.model == 'explicit':
             return elements.two_node(elements.coupling_diagonal(coupling.stiffness))
-        from rotor_model import components
-        return components.coupling_matrix(coupling, self.config.materials)
+        return components.coupling_matrix(coupling, self.config.materials,
+                                          f'couplings[{index}] {coupling.name}')
 
-    def _mount_stiffness(self, mount):
+    def _mount_stiffness(self, mount, path):
         if mount.model == 'explicit':
             return elements.mount_diagonal(mount.stiffness)
-        from rotor_model import components
-        return components.mount_matrix(mount, self.config.materials)
+        return components.mount_matrix(mount, self.config.materials, path)
 
     # -- system ---------------------------------------------------------------
     def system(self, speed):

@@ -25,8 +25,13 @@ def default_speeds(config, count=41):
     return np.linspace(0.0, 1.25 * top, count)
 
 
-def _track(steps, count):
-    """Order the per-speed mode lists so column j follows one physical mode."""
+def track_modes(steps, count):
+    """
+    Order per-speed mode lists so that column j follows one physical mode.
+
+    ``steps`` is a list (per speed) of Mode lists; returns a list (per speed)
+    of ``count`` Modes, matched to the previous speed by MAC.
+    """
     tracked = [steps[0][:count]]
     for current in steps[1:]:
         previous = tracked[-1]
@@ -61,7 +66,8 @@ def campbell(model, speeds=None, count=12, orders=None, progress=None):
         steps.append(modes(model, float(speed), count + _MARGIN_MODES))
         if progress:
             progress(i + 1, len(speeds))
-    tracked = _track(steps, count)
+    # Overdamped roots can leave a speed with fewer oscillating modes than asked for.
+    tracked = track_modes(steps, min(count, min(len(step) for step in steps)))
     mid = len(speeds) // 2
     result_modes = []
     for j in range(len(tracked[0])):

@@ -16,6 +16,13 @@ COMMANDS = (
     'rotor_model.commands.modes',
     'rotor_model.commands.campbell',
     'rotor_model.commands.critical_speeds',
+    'rotor_model.commands.frf',
+    'rotor_model.commands.correlate',
+    'rotor_model.commands.unbalance',
+    'rotor_model.commands.sweep',
+    'rotor_model.commands.shapes',
+    'rotor_model.commands.calibrate',
+    'rotor_model.commands.engine_orders',
 )
 
 

@@ -3,6 +3,7 @@ import matplotlib
 
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
+from rotor_model.errors import RotorModelError  # noqa: E402
 
 FAMILY_COLOURS = {'lateral': 'tab:blue', 'torsional': 'tab:red', 'axial': 'tab:green',
                   'body': 'tab:purple', 'coupled': 'tab:orange', 'rigid': 'grey'}
@@ -52,5 +53,14 @@ def plot_campbell(result, path, title=''):
     ax.set_title(f'Campbell diagram — {title}' if title else 'Campbell diagram')
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)
+
+
+def save_figure(fig, path, dpi=None):
+    """Save ``fig`` as PNG and close it; an unwritable path is a RotorModelError."""
+    try:
+        fig.savefig(path, dpi=dpi)
+    except OSError as err:
+        raise RotorModelError(f'{path}: cannot write the plot ({err.strerror})') from None
+    finally:
+        plt.close(fig)

@@ -1,4 +1,5 @@
 """Quantities from configs: plain SI numbers or unit strings parsed with pint."""
+import functools
 import math
 import numbers
 
@@ -7,6 +8,12 @@ import pint
 from rotor_model.errors import RotorModelError
 
 UREG = pint.UnitRegistry()
+
+
+@functools.lru_cache(maxsize=8192)
+def _parse_text(text):
+    # pint's parser costs ~1 ms a string and sweeps rebuild the same config many times.
+    return UREG.Quantity(text)
 
 
 def parse_quantity(value, unit, path):
@@ -25,7 +32,7 @@ def parse_quantity(value, unit, path):
         number = float(value)
     elif isinstance(value, str):
         try:
-            quantity = UREG.Quantity(value.strip())
+            quantity = _parse_text(value.strip())
         except (pint.errors.PintError, ValueError, TypeError, AttributeError,
                 SyntaxError, KeyError) as err:
             raise RotorModelError(f'{path}: cannot read {value!r} as a quantity ({err}); '

@@ -2,6 +2,7 @@
 import numpy as np
 
 from rotor_model.commands import format_table, load_model
+from rotor_model.components import check_gear_speed_ratios, part_stiffness_rows
 
 
 def register(sub):
@@ -15,6 +16,7 @@ def run(args):
     """Print nodes, DOF, masses and derived part stiffnesses."""
     model = load_model(args.config)
     cfg = model.config
+    check_gear_speed_ratios(cfg)
     print(f'{args.config}: OK — rig {cfg.rig!r}')
     print(f'  shafts {len(cfg.shafts)}, shaft nodes {model.n_shaft_nodes}, bodies '
           f'{len(cfg.bodies)}, DOF {model.ndof}')
@@ -34,6 +36,9 @@ def run(args):
               f'Ip {disk.polar_inertia:.4g} kg*m^2')
     for body in cfg.bodies:
         print(f'  body {body.name}: {body.mass:.3f} kg on {len(body.mounts)} mounts')
+    stiffness = part_stiffness_rows(cfg)
+    if stiffness:
+        print(format_table(['part', 'model', 'from', 'derived stiffness'], stiffness))
     print(f'  total translating mass {model.total_mass():.3f} kg')
     print(f'  analysis orders {cfg.analysis_orders}')
     return 0

@@ -1,0 +1,103 @@
+# SmEARF with the single-cylinder 4 hp engine (report figs. 13-17, section 3).
+#
+# The report gives no dimensions. Every length, diameter, mass, inertia and
+# support stiffness below is ASSUMED (plausible for a 4 hp / 3 kW test cell)
+# and was CALIBRATED so that the model at 0 rpm reproduces what the report
+# measured with the impact hammer: a first mode near 50 Hz dominated by engine
+# block pitch, and modes near 130 Hz and 240 Hz that are shaft modes with
+# little engine-block motion. Shafts follow fig. 14 from the dynamometer end:
+# XHD, GBX, shft2, TQT, shft3, spindle, shft4, PB, then the flex-disk hub and
+# the engine crank stub (flywheel) carried by the block's main bearings.
+rig: SmEARF 4 hp single-cylinder engine (assumed dimensions, calibrated to report sec. 3)
+materials:
+  steel: {E: 205 GPa, G: 79 GPa, density: 7850 kg/m^3, internal_damping: 2e-5 s}
+  rubber: {E: 4.8 MPa, G: 1.6 MPa, density: 1100 kg/m^3}
+  giubo: {E: 80 MPa, G: 27 MPa, density: 1300 kg/m^3}   # fabric-reinforced flex-disk rubber
+shafts:
+  - {name: xhd, material: steel, start: 0 mm,
+     sections: [{length: 300 mm, outer_diameter: 40 mm, elements: 4}]}
+  - {name: gbx, material: steel,
+     sections: [{length: 200 mm, outer_diameter: 35 mm, elements: 2}]}
+  - {name: shft2, material: steel,
+     sections: [{length: 250 mm, outer_diameter: 40 mm, elements: 3}]}
+  - {name: tqt, material: steel,
+     sections: [{length: 150 mm, outer_diameter: 30 mm, elements: 2}]}
+  - {name: shft3, material: steel,
+     sections: [{length: 300 mm, outer_diameter: 40 mm, elements: 3}]}
+  - {name: spindle, material: steel,
+     sections: [{length: 200 mm, outer_diameter: 40 mm, elements: 2}]}
+  - {name: shft4, material: steel,
+     sections: [{length: 500 mm, outer_diameter: 50 mm, inner_diameter: 40 mm, elements: 4}]}
+  - {name: pb, material: steel,
+     sections: [{length: 150 mm, outer_diameter: 35 mm, elements: 2}]}
+  - {name: hub, material: steel,
+     sections: [{length: 60 mm, outer_diameter: 60 mm, inner_diameter: 30 mm, elements: 1}]}
+  - {name: crank, material: steel,
+     sections: [{length: 180 mm, outer_diameter: 30 mm, elements: 3}]}
+disks:
+  - {name: dyno, at: xhd@150 mm, mass: 25 kg, polar_inertia: 0.12 kg*m^2,
+     diametral_inertia: 0.15 kg*m^2}
+  - {name: JTQT, at: tqt@75 mm, mass: 1.5 kg, polar_inertia: 0.002 kg*m^2}
+  - {name: shft4_flange_a, at: shft4@start, mass: 1.2 kg, polar_inertia: 2e-3 kg*m^2}
+  - {name: shft4_slip_yoke, at: shft4@250 mm, mass: 0.6 kg, polar_inertia: 5e-4 kg*m^2}
+  - {name: shft4_flange_b, at: shft4@end, mass: 1.2 kg, polar_inertia: 2e-3 kg*m^2}
+  - {name: flywheel, at: crank@20 mm, mass: 4 kg, polar_inertia: 0.02 kg*m^2,
+     diametral_inertia: 0.01 kg*m^2}
+bearings:
+  - {name: b1, at: xhd@50 mm, k: {yy: 2e8 N/m, zz: 2e8 N/m, xx: 4e8 N/m}}
+  - {name: b2, at: xhd@250 mm, k: {yy: 2e8 N/m, zz: 2e8 N/m}}
+  - {name: b3, at: gbx@30 mm, k: {yy: 1e8 N/m, zz: 1e8 N/m}}
+  - {name: b4, at: gbx@170 mm, k: {yy: 1e8 N/m, zz: 1e8 N/m}}
+  - {name: b5, at: tqt@20 mm, k: {yy: 5e7 N/m, zz: 5e7 N/m}}
+  - {name: b6, at: tqt@130 mm, k: {yy: 5e7 N/m, zz: 5e7 N/m}}
+  - {name: b7, at: spindle@30 mm, k: {yy: 1e8 N/m, zz: 1e8 N/m}}
+  - {name: b8, at: spindle@170 mm, k: {yy: 1e8 N/m, zz: 1e8 N/m}}
+  - {name: b9, at: pb@30 mm, k: {yy: 1e7 N/m, zz: 1e7 N/m}}
+  - {name: b10, at: pb@120 mm, k: {yy: 1e7 N/m, zz: 1e7 N/m}}
+  - {name: main1, at: crank@80 mm, to: engine_block, k: {yy: 1e8 N/m, zz: 1e8 N/m, xx: 4e8 N/m}}
+  - {name: main2, at: crank@160 mm, to: engine_block, k: {yy: 1e8 N/m, zz: 1e8 N/m}}
+couplings:
+  # c1-c4, c8, c9: flange / disk couplings, stiffness from the unit-load FEA table (fig. 6)
+  - {name: c1, between: [xhd@end, gbx@start], model: flange,
+     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e5 N*m/rad, ry: 1e5 N*m/rad, rx: {load: 1000 N*m, deflection: 4 mrad}}}
+  - {name: c2, between: [gbx@end, shft2@start], model: flange,
+     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e5 N*m/rad, ry: 1e5 N*m/rad, rx: 2.5e5 N*m/rad}}
+  - {name: c3, between: [shft2@end, tqt@start], model: flange,
+     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e5 N*m/rad, ry: 1e5 N*m/rad, rx: 1.5e5 N*m/rad}}
+  - {name: c4, between: [tqt@end, shft3@start], model: flange,
+     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e5 N*m/rad, ry: 1e5 N*m/rad, rx: 1.5e5 N*m/rad}}
+  - {name: c5, between: [shft3@end, spindle@start], model: ujoint, misalignment_angle: 2 deg, phase: 0 deg}
+  - {name: c6, between: [spindle@end, shft4@start], model: flex_disk, material: giubo,
+     geometry: {outer_radius: 100 mm, inner_radius: 40 mm, thickness: 12 mm}}
+  - {name: c7, between: [shft4@end, pb@start], model: flex_disk, material: giubo,
+     geometry: {outer_radius: 100 mm, inner_radius: 40 mm, thickness: 12 mm}}
+  - {name: c8, between: [pb@end, hub@start], model: flange,
+     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e5 N*m/rad, ry: 1e5 N*m/rad, rx: 2e5 N*m/rad}}
+  - {name: c9, between: [hub@end, crank@start], model: flange,
+     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e5 N*m/rad, ry: 1e5 N*m/rad, rx: 2e5 N*m/rad}}
+bodies:
+  - name: engine_block
+    mass: 30 kg
+    center_of_gravity: [2.21 m, 0 m, 0.12 m]
+    inertia: {xx: 0.35, yy: 0.45, zz: 0.40}
+    mounts:
+      - {name: m1, at: [2.14 m, 0.17 m, 0.05 m], model: cylindrical_bushing, material: rubber,
+         geometry: {outer_radius: 50 mm, inner_radius: 4 mm, length: 40 mm, axis: x},
+         damping: {x: 100 N*s/m, y: 400 N*s/m, z: 400 N*s/m}}
+      - {name: m2, at: [2.14 m, -0.17 m, 0.05 m], model: cylindrical_bushing, material: rubber,
+         geometry: {outer_radius: 50 mm, inner_radius: 4 mm, length: 40 mm, axis: x},
+         damping: {x: 100 N*s/m, y: 400 N*s/m, z: 400 N*s/m}}
+      - {name: m3, at: [2.28 m, 0.17 m, 0.05 m], model: cylindrical_bushing, material: rubber,
+         geometry: {outer_radius: 50 mm, inner_radius: 4 mm, length: 40 mm, axis: x},
+         damping: {x: 100 N*s/m, y: 400 N*s/m, z: 400 N*s/m}}
+      - {name: m4, at: [2.28 m, -0.17 m, 0.05 m], model: cylindrical_bushing, material: rubber,
+         geometry: {outer_radius: 50 mm, inner_radius: 4 mm, length: 40 mm, axis: x},
+         damping: {x: 100 N*s/m, y: 400 N*s/m, z: 400 N*s/m}}
+engine: {cylinders: 1, strokes: 4}
+operating_range: {min: 1500 rpm, max: 4000 rpm}
+sensors:
+  - {name: pb_y, at: pb@75 mm, direction: y}
+  - {name: pb_z, at: pb@75 mm, direction: z}
+  - {name: block_y, at: engine_block, direction: y}
+  - {name: block_z, at: engine_block, direction: z}
+  - {name: block_x, at: engine_block, direction: x}

@@ -1,0 +1,77 @@
+"""``rotor-model calibrate CONFIG --measured FREQS.yaml --params P1,P2 [--bounds LO:HI]``."""
+import pathlib
+
+from rotor_model import studies
+from rotor_model.commands import format_table, print_json, RPM_PER_RAD_S
+from rotor_model.errors import RotorModelError
+
+
+def register(sub):
+    """Add the ``calibrate`` subcommand."""
+    p = sub.add_parser('calibrate', help='fit uncertain stiffnesses to measured frequencies')
+    p.add_argument('config', help='rig YAML file')
+    p.add_argument('--measured', required=True,
+                   help='YAML {speed_rpm?, measured: [{frequency_hz, family?}]} '
+                        '(e.g. from rotor-model correlate)')
+    p.add_argument('--params', required=True,
+                   help='comma-separated parameter paths, e.g. '
+                        'bodies.engine_block.mounts.stiffness_scale,couplings.c6.stiffness_scale')
+    p.add_argument('--bounds', default='0.1:10',
+                   help='LO:HI as factors of each start value (default 0.1:10)')
+    p.add_argument('--output', help='updated config (default CONFIG_calibrated.yaml)')
+    p.add_argument('--json', action='store_true', help='print one JSON document')
+    p.set_defaults(func=run)
+
+
+def parse_bounds(text, starts, paths):
+    """Absolute (low, high) per parameter from factor bounds LO:HI of each start value."""
+    try:
+        low, high = (float(v) for v in text.split(':'))
+    except ValueError:
+        raise RotorModelError(f'--bounds: {text!r} is not LO:HI (e.g. 0.1:10)') from None
+    if not 0 < low < 1 < high:
+        raise RotorModelError(f'--bounds: {text!r} needs 0 < LO < 1 < HI (factors of the start '
+                              f'value)')
+    bounds = []
+    for path, start in zip(paths, starts):
+        if start <= 0:
+            raise RotorModelError(f'--params: {path} starts at {start:g}; factor bounds need a '
+                                  f'positive start value')
+        bounds.append((low * start, high * start))
+    return bounds
+
+
+def run(args):
+    """Calibrate, write the updated config, print before/after."""
+    document = studies.load_document(args.config)
+    measured, speed = studies.load_measured(args.measured)
+    paths = [p.strip() for p in args.params.split(',') if p.strip()]
+    if not paths:
+        raise RotorModelError('--params: give at least one parameter path')
+    starts = [studies.get_parameter(document, p) for p in paths]
+    result = studies.calibrate(document, measured, paths, parse_bounds(args.bounds, starts,
+                                                                       paths), speed)
+    source = pathlib.Path(args.config)
+    output = args.output or str(source.with_name(source.stem + '_calibrated.yaml'))
+    summary = ', '.join(f'{p} = {result.after[p]:.6g}' for p in paths)
+    studies.write_document(result.document, output,
+                           f'calibrated by rotor-model calibrate from {source.name} against '
+                           f'{pathlib.Path(args.measured).name}\n{summary}')
+    if args.json:
+        print_json({'speed_rpm': speed * RPM_PER_RAD_S, 'output': output,
+                    'params': [{'path': p, 'before': result.before[p], 'after': result.after[p]}
+                               for p in paths],
+                    'modes': result.rows, 'evaluations': result.iterations})
+        return 0
+    print(f'{document.get("rig", args.config)}: calibration at {speed * RPM_PER_RAD_S:g} rpm, '
+          f'{result.iterations} model evaluations')
+    print(format_table(['parameter', 'before', 'after'],
+                       [[p, f'{result.before[p]:.6g}', f'{result.after[p]:.6g}'] for p in paths]))
+    print()
+    rows = [[f'{r["measured_hz"]:.2f}', r['family'], f'{r["before_hz"]:.2f}',
+             f'{r["before_error_pct"]:+.2f}', f'{r["after_hz"]:.2f}',
+             f'{r["after_error_pct"]:+.2f}'] for r in result.rows]
+    print(format_table(['measured Hz', 'family', 'before Hz', 'err %', 'after Hz', 'err %'],
+                       rows))
+    print(f'updated config written to {output}')
+    return 0

@@ -1,0 +1,125 @@
+"""
+Mode shapes along the driveline (report fig. 21): lateral in both planes, torsion, block motion.
+
+:func:`shape_lines` turns one complex mode shape into real curves along the
+rig x axis; :func:`plot_mode_shapes` draws a column of modes, each labelled
+with its frequency in Hz and in rpm (cycles per minute), family and whirl.
+"""
+import numpy as np
+from rotor_model.config import DIRECTIONS
+from rotor_model.plots import FAMILY_COLOURS, plt, save_figure
+
+_Y, _RZ, _Z, _RY, _X, _RX = range(6)
+# Torsion is drawn as the rim displacement at this radius (m), comparable with translations.
+TORSION_RADIUS = 0.1
+
+
+def _phase(*parts):
+    """Return the unit phasor that makes the largest entry of ``parts`` real positive."""
+    values = np.concatenate([np.ravel(p) for p in parts]).astype(complex)
+    if not np.any(values):
+        return 1.0
+    peak = values[int(np.argmax(np.abs(values)))]
+    return np.conj(peak) / abs(peak)
+
+
+def shape_lines(model, mode):
+    """
+    Real mode-shape curves of one Mode along the rig x axis.
+
+    Returns ``{'shafts': {name: {'x', 'v', 'w', 'phi'}}, 'bodies': {name:
+    {'x', 'v', 'w', 'phi', 'centre'}}}`` with ``x`` in m. ``v``/``w`` are the
+    lateral y/z translations (each plane phase-aligned on its largest entry,
+    shafts and block together), ``phi`` the torsion shown as the rim
+    displacement at :data:`TORSION_RADIUS`; all share one scale, the largest
+    of them = 1, so a flat panel means the mode has little of that motion.
+    Bodies give the rigid block's lateral line over the x span of its mounts
+    (v = y + θz·Δx, w = z − θy·Δx) and its roll at the CG.
+    """
+    shape = np.asarray(mode.shape)
+    nodes = np.arange(model.n_shaft_nodes)
+    v = shape[6 * nodes + _Y]
+    w = shape[6 * nodes + _Z]
+    phi = TORSION_RADIUS * shape[6 * nodes + _RX]
+    bodies = {}
+    for body in model.config.bodies:
+        base = model.dofs.index(f'{body.name}:{DIRECTIONS[0]}')
+        q = shape[base:base + 6]
+        centre = body.center_of_gravity[0]
+        xs = [m.at[0] for m in body.mounts] + [centre]
+        x = np.linspace(min(xs), max(xs), 5)
+        bodies[body.name] = {'x': x, 'v': q[_Y] + q[_RZ] * (x - centre),
+                             'w': q[_Z] - q[_RY] * (x - centre),
+                             'phi': TORSION_RADIUS * np.array([q[_RX]]), 'centre': centre}
+    turn = {key: _phase(base, *[b[key] for b in bodies.values()])
+            for key, base in (('v', v), ('w', w), ('phi', phi))}
+    v, w, phi = (np.real(a * turn[k]) for a, k in ((v, 'v'), (w, 'w'), (phi, 'phi')))
+    for b in bodies.values():
+        for key in ('v', 'w', 'phi'):
+            b[key] = np.real(b[key] * turn[key])
+    parts = [v, w, phi] + [np.r_[b['v'], b['w'], b['phi']] for b in bodies.values()]
+    scale = max(float(np.max(np.abs(p))) for p in parts if np.size(p)) or 1.0
+    names = np.array(model.node_shaft[:model.n_shaft_nodes])
+    shafts = {name: {'x': model.node_x[names == name], 'v': v[names == name] / scale,
+                     'w': w[names == name] / scale, 'phi': phi[names == name] / scale}
+              for name in dict.fromkeys(names)}
+    for b in bodies.values():
+        b['v'], b['w'], b['phi'] = b['v'] / scale, b['w'] / scale, b['phi'] / scale
+    return {'shafts': shafts, 'bodies': bodies}
+
+
+def mode_label(mode):
+    """'131.7 Hz = 7901 rpm, lateral, forward' for a Mode."""
+    label = f'{mode.frequency_hz:.1f} Hz = {mode.frequency_hz * 60.0:.0f} rpm, {mode.family}'
+    return label + (f', {mode.whirl} whirl' if mode.whirl != 'none' else '')
+
+
+def plot_mode_shapes(model, found, path, title='', speed_rpm=0.0):
+    """
+    Write the mode shapes of ``found`` (list of Mode) to ``path`` (PNG).
+
+    One row per mode: lateral y (solid) and z (dashed) along the driveline
+    with the engine block's rigid line in bold, and torsion on the right.
+    """
+    rows = max(1, len(found))
+    fig, axes = plt.subplots(rows, 2, figsize=(12, 2.2 * rows + 0.8), dpi=100, squeeze=False,
+                             gridspec_kw={'width_ratios': [3, 1]})
+    for ax_lat, ax_tor, mode in zip(axes[:, 0], axes[:, 1], found):
+        lines = shape_lines(model, mode)
+        colour = FAMILY_COLOURS.get(mode.family, 'black')
+        for name, s in lines['shafts'].items():
+            ax_lat.plot(s['x'], s['v'], '-', color=colour, lw=1.4)
+            ax_lat.plot(s['x'], s['w'], '--', color=colour, lw=1.4)
+            ax_tor.plot(s['x'], s['phi'], '-', color='tab:red', lw=1.2)
+        for name, b in lines['bodies'].items():
+            ax_lat.plot(b['x'], b['v'], '-', color='tab:purple', lw=4, alpha=0.6)
+            ax_lat.plot(b['x'], b['w'], '--', color='tab:purple', lw=4, alpha=0.6)
+            ax_tor.plot([b['centre']], b['phi'], 's', color='tab:purple')
+        ax_lat.axhline(0.0, color='grey', lw=0.6)
+        ax_tor.axhline(0.0, color='grey', lw=0.6)
+        ax_lat.set_ylim(-1.15, 1.15)
+        ax_tor.set_ylim(-1.15, 1.15)
+        ax_lat.set_ylabel(f'mode {mode.index}')
+        ax_lat.set_title(mode_label(mode), fontsize=9, loc='left')
+        ax_tor.set_title(f'torsion (rim at {TORSION_RADIUS * 1e3:.0f} mm)', fontsize=9, loc='left')
+        ax_lat.grid(alpha=0.3)
+        ax_tor.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel('axial position x (m)   — y plane, -- z plane, bold: engine block')
+    axes[-1, 1].set_xlabel('axial position x (m)')
+    heading = f'Mode shapes at {speed_rpm:g} rpm'
+    fig.suptitle(f'{heading} — {title}' if title else heading)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def dominant_part(model, mode):
+    """Name of the shaft or body carrying the most kinetic energy in ``mode``."""
+    shape = np.asarray(mode.shape)
+    kinetic = np.real(np.conj(shape) * (model.M @ shape))
+    parts = {}
+    for i, name in enumerate(model.dofs.names):
+        owner = name.split('@')[0] if '@' in name else name.split(':')[0]
+        parts[owner] = parts.get(owner, 0.0) + kinetic[i]
+    total = sum(parts.values()) or 1.0
+    owner = max(parts, key=parts.get)
+    return owner, parts[owner] / total
