@@ -268,10 +268,16 @@ def sensitivities(document, paths, speed=0.0, count=10, model=None, found=None):
 
 @dataclass
 class MeasuredMode:
-    """A measured natural frequency (Hz) with an optional family to pair it by."""
+    """
+    A measured natural frequency (Hz) with an optional family to pair it by.
+
+    ``model_hz`` > 0 is the predicted frequency a correlation already paired
+    it with (``rotor-model correlate --peaks-yaml``); pairing then follows it.
+    """
 
     frequency_hz: float
     family: str = ''
+    model_hz: float = 0.0
 
 
 def load_measured(source):
@@ -301,7 +307,8 @@ def load_measured(source):
         if family and family not in ENERGY_FAMILIES + ('coupled',):
             raise RotorModelError(f'{where}.family: {family!r} is not one of '
                                   f'{list(ENERGY_FAMILIES) + ["coupled"]}')
-        found.append(MeasuredMode(frequency, family))
+        model_hz = parse_quantity(entry.get('model_hz', 0.0), 'Hz', where + '.model_hz')
+        found.append(MeasuredMode(frequency, family, max(0.0, model_hz)))
     speed_rpm = parse_quantity(document.get('speed_rpm', 0.0), 'rpm', f'{source}: speed_rpm')
     return found, speed_rpm * 2.0 * math.pi / 60.0
 
@@ -315,8 +322,9 @@ def pair_modes(measured, predicted):
     common factor c (tried at every measured/predicted ratio, with a penalty
     0.2 |ln c| per mode) lets a model whose frequencies are all off by a similar
     factor, the usual case before calibration, pair mode for mode rather
-    than by nearest absolute frequency. Returns the predicted mode for each
-    measured one (list).
+    than by nearest absolute frequency. Measured modes that carry
+    ``model_hz`` pair with the predicted mode nearest to it instead. Returns
+    the predicted mode for each measured one (list).
     """
     if len(predicted) < len(measured):
         raise RotorModelError(f'{len(measured)} measured modes but only {len(predicted)} '
@@ -327,6 +335,12 @@ def pair_modes(measured, predicted):
     for i, m in enumerate(measured):
         if m.family in ENERGY_FAMILIES:
             family_cost[i] = [1.0 - p.energy.get(m.family, 0.0) for p in predicted]
+    if all(m.model_hz > 0 for m in measured):
+        # The correlation already paired each peak with a model mode: follow that pairing.
+        target = np.array([m.model_hz for m in measured])
+        cost = np.abs(np.log(fp[None, :] / target[:, None]))
+        rows, cols = linear_sum_assignment(cost)
+        return [predicted[j] for _, j in sorted(zip(rows, cols))]
     log_ratio = np.log(fp[None, :] / fm[:, None])
     best = None
     for shift in np.unique(np.round(-log_ratio, 12)):

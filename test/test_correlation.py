@@ -129,6 +129,14 @@ def test_correlate_cli_table_plot_and_calibration_peaks(case, tmp_path, capsys):
     assert main(['correlate', CONFIG, '--measured', UFF, '--input', gen.INPUT,
                  '--output', 'pb_y,nope', '--plot', str(plot)]) == 2
     assert 'no FRF for output(s) nope' in capsys.readouterr().err
+    # the measured peaks feed model updating, which recovers the stiffer mounts
+    updated = tmp_path / 'calibrated.yaml'
+    assert main(['calibrate', CONFIG, '--measured', str(peaks), '--params',
+                 'bodies.engine_block.mounts.stiffness_scale,bearings.b1.stiffness_scale',
+                 '--output', str(updated)]) == 0
+    fitted = yaml.safe_load(updated.read_text())
+    scales = {m['stiffness_scale'] for m in fitted['bodies'][0]['mounts']}
+    assert len(scales) == 1 and scales.pop() == pytest.approx(gen.MOUNT_SCALE, rel=0.02)
 
 
 def test_overlay_plot_single_output(case, tmp_path):
