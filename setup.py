@@ -28,9 +28,12 @@ setup(
         'python-can>=4.3',
         'cantools>=39',
         'rosbags>=0.10',
+        'mcap>=1.1',
         'rerun-sdk>=0.41,<0.42',
         'pyuff>=2.4',
         'tqdm>=4.66',
+        'threadpoolctl>=3',
+        'threadpoolctl>=3.1',
     ],
     extras_require={
         'ros': [
@@ -64,6 +67,10 @@ setup(
     entry_points={
         'console_scripts': [
             'rotor-model = rotor_model.cli:main',
+            'rotor-monitor = rotor_monitor.cli:main',
+            'model_node = rotor_monitor.model_node:main',
+            'comparator_node = rotor_monitor.comparator_node:main',
+            'ingest_node = rotor_monitor.ingest_node:main',
         ],
     },
 )

@@ -26,21 +26,35 @@ COMMANDS = (
 )
 
 
-def build_parser():
-    """Return the argparse parser with every registered subcommand."""
+def command_name(module):
+    """CLI name of a command module: ``...commands.critical_speeds`` -> ``critical-speeds``."""
+    return module.rsplit('.', 1)[1].replace('_', '-')
+
+
+def build_parser(only=None):
+    """
+    Return the argparse parser with the registered subcommands.
+
+    ``only`` names one command whose module alone is imported, so a command
+    does not pay the start-up time of every other command's dependencies.
+    """
     parser = argparse.ArgumentParser(
         prog='rotor-model',
         description='Rotordynamics FE model of engine/dynamometer drivelines: modes, Campbell '
-                    'diagrams, critical speeds.')
+                    'diagrams, critical speeds, forced response, U-joints, studies.')
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
     for name in COMMANDS:
-        importlib.import_module(name).register(sub)
+        if only is None or command_name(name) == only:
+            importlib.import_module(name).register(sub)
     return parser
 
 
 def main(argv=None):
     """Run the CLI; returns the process exit status."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    known = {command_name(m) for m in COMMANDS}
+    first = next((a for a in argv if not a.startswith('-')), None)
+    parser = build_parser(first if first in known else None)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

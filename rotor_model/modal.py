@@ -13,12 +13,15 @@ from rotor_model.results import Mode
 import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
+from threadpoolctl import ThreadpoolController
 
 DENSE_LIMIT = 120          # DOF at or below which the dense solver is used
 RIGID_TOL = 0.05           # rad/s: |λ| below this is a rigid-body (zero) mode
 ZERO_SPEED_RESOLUTION = 1e-3   # rad/s used at 0 rpm so degenerate pairs resolve by whirl
 _FAMILY_THRESHOLD = 0.7
 _WHIRL_THRESHOLD = 1e-2
+OVERDAMPED = 0.99          # ζ at or above this: a non-oscillating root, not a mode
+_BLAS = ThreadpoolController()
 
 
 def _state_matrices(m, c, k):
@@ -78,10 +81,13 @@ def eigen(model, speed=0.0, count=None):
     """
     m, c, k = model.system(speed)
     n = model.ndof
-    if count is None or n <= DENSE_LIMIT:
-        lam, vec = _dense_eig(m, c, k)
-    else:
-        lam, vec = _sparse_eig(m, c, k, count, _shift(k, m))
+    # Threaded BLAS only slows these small, latency-bound factorizations (badly so
+    # on a loaded 2-core test-cell PC), so the solve runs single-threaded.
+    with _BLAS.limit(limits=1, user_api='blas'):
+        if count is None or n <= DENSE_LIMIT:
+            lam, vec = _dense_eig(m, c, k)
+        else:
+            lam, vec = _sparse_eig(m, c, k, count, _shift(k, m))
     return lam, vec[:n, :]
 
 
@@ -135,7 +141,10 @@ def modes(model, speed=0.0, count=None):
         solve_speed = ZERO_SPEED_RESOLUTION
     lam, vec = eigen(model, solve_speed, count)
     rigid = np.abs(lam) < RIGID_TOL
-    oscillating = (np.imag(lam) > 1e-9 * np.abs(lam)) & ~rigid
+    # Rotating-frame damping turns overdamped shaft roots into λ ≈ −1/ξ_s + jΩ in the
+    # stationary frame: imaginary part at the spin speed, ζ ≈ 1. They are not modes.
+    zeta = -np.real(lam) / np.maximum(np.abs(lam), 1e-300)
+    oscillating = (np.imag(lam) > 1e-9 * np.abs(lam)) & ~rigid & (zeta < OVERDAMPED)
     order = np.argsort(np.abs(lam[oscillating]))
     chosen = [(lam[i], vec[:, i]) for i in np.flatnonzero(oscillating)[order]]
     rigid_idx = np.flatnonzero(rigid)
