@@ -6,6 +6,7 @@ after validation every quantity is a float in SI units (angles in rad, speeds
 in rad/s). Errors name the path (``shafts[2].sections[0].outer_diameter``), the
 value and what is allowed, as one :class:`RotorModelError`.
 """
+import copy
 import math
 import pathlib
 from typing import Annotated, Any, Literal, Optional
@@ -388,6 +389,38 @@ def _lookup(document, loc):
     return node
 
 
+def read_document(source):
+    """
+    Return (raw rig mapping, label for messages) of a YAML path, YAML text or dict.
+
+    A dict is deep-copied, so callers may edit the result freely.
+    """
+    if isinstance(source, dict):
+        return copy.deepcopy(source), 'config'
+    text = str(source)
+    label = 'config'
+    if '\n' not in text:
+        label = text
+        try:
+            text = pathlib.Path(text).read_text()
+        except OSError as err:
+            raise RotorModelError(f'{label}: cannot read the rig config ({err.strerror})') \
+                from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise RotorModelError(f'{label}: not valid YAML: {err}') from None
+    if not isinstance(document, dict):
+        raise RotorModelError(f'{label}: a rig config is a YAML mapping with keys rig, '
+                              f'materials, shafts, ...; got {type(document).__name__}')
+    return document, label
+
+
+def load_document(source):
+    """Return the raw rig mapping of a YAML path, YAML text or dict (a deep copy)."""
+    return read_document(source)[0]
+
+
 def load_config(source):
     """
     Read and validate a rig config.
@@ -396,26 +429,7 @@ def load_config(source):
     or an already-parsed dict. Returns a :class:`RigConfig` whose quantities
     are SI floats. Raises :class:`RotorModelError` listing every problem.
     """
-    label = 'config'
-    if isinstance(source, dict):
-        document = source
-    else:
-        text = str(source)
-        if '\n' not in text:
-            path = pathlib.Path(text)
-            label = str(path)
-            try:
-                text = path.read_text()
-            except OSError as err:
-                raise RotorModelError(f'{path}: cannot read the rig config ({err.strerror})') \
-                    from None
-        try:
-            document = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            raise RotorModelError(f'{label}: not valid YAML: {err}') from None
-        if not isinstance(document, dict):
-            raise RotorModelError(f'{label}: a rig config is a YAML mapping with keys rig, '
-                                  f'materials, shafts, ...; got {type(document).__name__}')
+    document, label = read_document(source)
     try:
         config = RigConfig.model_validate(document)
     except ValidationError as err:

@@ -23,7 +23,7 @@ import pathlib
 import numpy as np
 from rotor_model.assembly import build_model
 from rotor_model.campbell import track_modes
-from rotor_model.config import load_config
+from rotor_model.config import load_config, load_document
 from rotor_model.errors import RotorModelError
 from rotor_model.modal import mac, modes
 from rotor_model.units import UREG
@@ -38,28 +38,6 @@ INSENSITIVE_PCT = 2.0
 _PAIRING_ROUNDS = 4
 # Cost per mode and unit |ln c| of a common frequency factor in pair_modes.
 _SHIFT_PENALTY = 0.2
-
-
-def load_document(source):
-    """Return the raw rig mapping of a YAML path, YAML text or dict (deep copy)."""
-    if isinstance(source, dict):
-        return copy.deepcopy(source)
-    text = str(source)
-    label = 'config'
-    if '\n' not in text:
-        label = text
-        try:
-            text = pathlib.Path(text).read_text()
-        except OSError as err:
-            raise RotorModelError(f'{label}: cannot read the rig config ({err.strerror})') \
-                from None
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise RotorModelError(f'{label}: not valid YAML: {err}') from None
-    if not isinstance(document, dict):
-        raise RotorModelError(f'{label}: a rig config is a YAML mapping')
-    return document
 
 
 def _targets(node, steps, path):
