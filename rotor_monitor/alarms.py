@@ -1,0 +1,657 @@
+"""
+Operator alarm logic (pure Python, no ROS): API 670-style alert/danger states.
+
+Every monitor takes message time stamps (integer ns), never the wall clock,
+so replaying a bag reproduces the live alarm history exactly. Levels are
+rotor_monitor.records OK / WARN / ERROR / STALE (alert = WARN, danger =
+ERROR).
+
+* :class:`AlertDangerAlarm` - two setpoints, hysteresis, on/off delays.
+* :class:`CriticalSpeedMonitor` - running speed against each predicted
+  critical speed and its API 684 required separation margin (a percentage
+  of the running speed, :func:`separation_pct`): WARN inside the margin,
+  ERROR after dwelling inside longer than ``dwell_time_s``; a pass (entry
+  on one side, exit on the other) is reported as an event.
+* :class:`VibrationLevelMonitor` - RMS velocity per sensor against ISO
+  20816-3 zone boundaries (default group 2, flexible support: zone B/C
+  4.5 mm/s alert, C/D 7.1 mm/s danger), setpoints multiplied while the
+  speed is inside a critical-speed margin.
+* :class:`ModelDriftMonitor` - measured resonance peaks against the
+  predicted natural frequencies at the running speed.
+* :class:`SensorHealthMonitor` - stale data, NaN/inf, clipped, flat-lined
+  blocks, sample gaps and time going backwards; counted, never raised.
+* :class:`FirstOut` - which source alarmed first since all were OK.
+"""
+from collections import deque
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from rotor_monitor.records import AlarmEvent, AlarmStatus, ERROR, LEVEL_NAMES, OK, STALE, WARN
+
+NS = 1_000_000_000
+ISO_20816_ZONES_MM_S = (2.3, 4.5, 7.1)
+
+
+def _fmt(value, digits=1):
+    """Return a number for an operator screen (fixed decimals, 'nan' kept)."""
+    return f'{value:.{digits}f}'
+
+
+@dataclass(frozen=True)
+class SetpointConfig:
+    """
+    Alert/danger setpoints in the units of the watched value.
+
+    ``hysteresis`` fraction of a setpoint the value must fall below it to
+    clear; ``on_delay_s`` time the value must stay above a setpoint before it
+    alarms; ``off_delay_s`` time below (minus hysteresis) before it clears.
+    """
+
+    alert: float
+    danger: float
+    hysteresis: float = 0.05
+    on_delay_s: float = 1.0
+    off_delay_s: float = 2.0
+
+    def __post_init__(self):
+        """Reject inconsistent setpoints, naming the field."""
+        if not self.alert <= self.danger:
+            raise ValueError(f'alert={self.alert} must be <= danger={self.danger}')
+        if not 0.0 <= self.hysteresis < 1.0:
+            raise ValueError(f'hysteresis={self.hysteresis}, must be in [0, 1)')
+        if self.on_delay_s < 0 or self.off_delay_s < 0:
+            raise ValueError(f'on_delay_s={self.on_delay_s}, off_delay_s={self.off_delay_s} '
+                             'must be >= 0 s')
+
+
+class _Threshold:
+    """One latched setpoint with on/off delays (time in ns)."""
+
+    def __init__(self):
+        self.active = False
+        self.since_ns = None
+
+    def update(self, above, below, stamp_ns, on_ns, off_ns):
+        """Advance with ``above`` (>= setpoint) / ``below`` (< setpoint - hysteresis)."""
+        moving = below if self.active else above
+        if not moving:
+            self.since_ns = None
+            return
+        if self.since_ns is None:
+            self.since_ns = stamp_ns
+        if stamp_ns - self.since_ns >= (off_ns if self.active else on_ns):
+            self.active = not self.active
+            self.since_ns = None
+
+
+class AlertDangerAlarm:
+    """
+    API 670-style two-level alarm on one scalar.
+
+    Alert and danger are separate latched thresholds, each with its own on
+    and off delay timer, so a value that jumps straight to danger raises
+    both after ``on_delay_s``. NaN values leave the state unchanged.
+    """
+
+    def __init__(self, config):
+        """Start OK with the given SetpointConfig."""
+        self.config = config
+        self._alert = _Threshold()
+        self._danger = _Threshold()
+
+    @property
+    def level(self):
+        """OK, WARN (alert) or ERROR (danger)."""
+        return ERROR if self._danger.active else WARN if self._alert.active else OK
+
+    def update(self, value, stamp_ns, multiplier=1.0):
+        """Feed ``value`` at ``stamp_ns`` with setpoints scaled by ``multiplier``; return level."""
+        if not math.isfinite(value):
+            return self.level
+        c = self.config
+        on_ns, off_ns = int(c.on_delay_s * NS), int(c.off_delay_s * NS)
+        for threshold, setpoint in ((self._alert, c.alert), (self._danger, c.danger)):
+            setpoint *= multiplier
+            threshold.update(value >= setpoint, value < setpoint * (1.0 - c.hysteresis),
+                             stamp_ns, on_ns, off_ns)
+        return self.level
+
+
+def separation_pct(rpm, critical_rpm):
+    """
+    Return the separation (%) of a critical speed from the running speed, API 684 style.
+
+    (N - N_c) / N * 100: the margin is a percentage of the running speed N,
+    as API 684 states it for the operating range, so N is inside a margin m
+    when N_c / (1 + m) <= N <= N_c / (1 - m). Positive above the critical;
+    -inf when the shaft is not turning forward.
+    """
+    return (rpm - critical_rpm) / rpm * 100.0 if rpm > 0 else -math.inf
+
+
+@dataclass(frozen=True)
+class CriticalSpeedConfig:
+    """
+    Critical-speed proximity settings.
+
+    ``dwell_time_s`` time inside a margin before ERROR; ``hysteresis_pct``
+    (percent, like the margin, see :func:`separation_pct`) the speed must
+    leave the margin by to exit; ``off_delay_s`` time outside before the WARN clears;
+    ``default_margin_pct`` used when a prediction carries no API 684 margin;
+    ``max_acceleration_rpm_s`` faster speed changes are implausible
+    (counted, ignored); ``stale_timeout_s`` no speed for longer -> STALE.
+    """
+
+    dwell_time_s: float = 10.0
+    hysteresis_pct: float = 1.0
+    off_delay_s: float = 0.5
+    default_margin_pct: float = 15.0
+    max_acceleration_rpm_s: float = 10000.0
+    stale_timeout_s: float = 1.0
+
+
+class _CriticalBand:
+    """State of one critical speed: inside its margin since when, entered from which side."""
+
+    def __init__(self, critical, margin_pct):
+        self.critical = critical
+        self.margin_pct = margin_pct
+        self.entry_ns = None
+        self.entry_side = 0
+        self.entry_rpm = math.nan
+        self.outside_since_ns = None
+        self.tripped = False
+
+    def label(self):
+        """Return the operator name of this critical speed."""
+        c = self.critical
+        return (f'{c.rpm:.0f} rpm (mode {c.mode_index} {c.family} {c.whirl}, '
+                f'order {c.order:g}, {c.frequency_hz:.1f} Hz)')
+
+
+class CriticalSpeedMonitor:
+    """
+    Running speed of the reference shaft against the predicted critical speeds.
+
+    Feed :meth:`update` with (stamp_ns, rpm); it returns the AlarmEvent list
+    of that step. :meth:`status` gives the 'critical_speed' AlarmStatus.
+    """
+
+    SOURCE = 'critical_speed'
+
+    def __init__(self, config=CriticalSpeedConfig()):
+        """Start with no critical speeds and no speed (STALE)."""
+        self.config = config
+        self._bands = []
+        self._last_ns = None
+        self._last_rpm = math.nan
+        self._stale = True
+        self.implausible = 0
+        self.last_event = ''
+
+    def set_critical_speeds(self, critical_speeds):
+        """Replace the watched critical speeds (list of rotor_model.results.CriticalSpeed)."""
+        default = self.config.default_margin_pct
+        self._bands = [_CriticalBand(c, c.required_margin_pct if c.required_margin_pct > 0
+                                     else default) for c in critical_speeds]
+
+    @property
+    def passing(self):
+        """Return True while the speed is inside any critical-speed margin."""
+        return any(b.entry_ns is not None for b in self._bands)
+
+    @property
+    def level(self):
+        """STALE without recent speed, else ERROR after a dwell, WARN inside a margin, OK."""
+        if self._stale:
+            return STALE
+        if any(b.tripped for b in self._bands):
+            return ERROR
+        return WARN if self.passing else OK
+
+    def update(self, stamp_ns, rpm):
+        """Advance with one plausible speed; return the AlarmEvent list of this step."""
+        events = []
+        if self._last_ns is not None and stamp_ns <= self._last_ns:
+            return events
+        if self._last_ns is not None and not self._stale:
+            rate = abs(rpm - self._last_rpm) / ((stamp_ns - self._last_ns) / NS)
+            if rate > self.config.max_acceleration_rpm_s:
+                self.implausible += 1
+                return events
+        was_stale, before = self._stale, self.level
+        self._stale = False
+        for band in self._bands:
+            events.extend(self._step(band, stamp_ns, rpm, was_stale))
+        self._last_ns, self._last_rpm = stamp_ns, rpm
+        if self.level != before:
+            events.append(self._level_event(stamp_ns))
+        return events
+
+    def _step(self, band, stamp_ns, rpm, was_stale):
+        """Advance one band; return its events."""
+        c, cfg = band.critical, self.config
+        offset_pct = separation_pct(rpm, c.rpm)
+        side = 1 if offset_pct > 0 else -1
+        if band.entry_ns is None:
+            last_offset = self._last_rpm - c.rpm
+            outside = abs(offset_pct) > band.margin_pct
+            if outside and not was_stale and last_offset * (rpm - c.rpm) < 0:
+                # Both samples outside the margin but on either side: passed between them.
+                kind = 'run-up' if side > 0 else 'coast-down'
+                return [self._event(stamp_ns, WARN, 'critical_pass',
+                                    f'{kind} through critical speed {band.label()} between '
+                                    'two speed samples')]
+            if abs(offset_pct) <= band.margin_pct:
+                band.entry_ns, band.entry_rpm = stamp_ns, rpm
+                # After a stale gap the side it came from is unknown.
+                last_side = 1 if self._last_rpm > c.rpm else -1
+                band.entry_side = 0 if was_stale or math.isnan(self._last_rpm) else last_side
+                band.outside_since_ns = None
+            return []
+        if abs(offset_pct) <= band.margin_pct + cfg.hysteresis_pct:
+            band.outside_since_ns = None
+            if not band.tripped and stamp_ns - band.entry_ns >= cfg.dwell_time_s * NS:
+                band.tripped = True
+                return [self._event(stamp_ns, ERROR, 'critical_dwell',
+                                    f'dwelling {(stamp_ns - band.entry_ns) / NS:.1f} s within '
+                                    f'{band.margin_pct:.1f} % of critical speed {band.label()}')]
+            return []
+        if band.outside_since_ns is None:
+            band.outside_since_ns = stamp_ns
+        if stamp_ns - band.outside_since_ns < cfg.off_delay_s * NS:
+            return []
+        duration_s = (stamp_ns - band.entry_ns) / NS
+        if band.entry_side and side != band.entry_side:
+            kind = 'run-up' if side > 0 else 'coast-down'
+            rate = abs(rpm - band.entry_rpm) / max(duration_s, 1e-9)
+            text = (f'{kind} through critical speed {band.label()} in {duration_s:.1f} s '
+                    f'({rate:.0f} rpm/s)')
+            event = self._event(stamp_ns, WARN if not band.tripped else ERROR, 'critical_pass',
+                                text)
+        else:
+            event = self._event(stamp_ns, WARN, 'critical_approach',
+                                f'left the margin of critical speed {band.label()} after '
+                                f'{duration_s:.1f} s without passing it')
+        band.entry_ns, band.tripped, band.outside_since_ns = None, False, None
+        return [event]
+
+    def _event(self, stamp_ns, level, kind, message):
+        """Return an AlarmEvent of this source and remember it for the status."""
+        self.last_event = message
+        return AlarmEvent(stamp_ns, self.SOURCE, level, kind, message)
+
+    def _level_event(self, stamp_ns):
+        """Return the level-change event after a step."""
+        return AlarmEvent(stamp_ns, self.SOURCE, self.level, 'level',
+                          f'critical_speed {LEVEL_NAMES[self.level]}: {self.status().message}')
+
+    def tick(self, now_ns):
+        """Turn STALE when no speed came for ``stale_timeout_s``; return events."""
+        if self._stale or self._last_ns is None:
+            self._stale = True
+            return []
+        if now_ns - self._last_ns <= self.config.stale_timeout_s * NS:
+            return []
+        self._stale = True
+        for band in self._bands:
+            band.entry_ns, band.tripped, band.outside_since_ns = None, False, None
+        return [AlarmEvent(now_ns, self.SOURCE, STALE, 'level',
+                           f'no speed for {(now_ns - self._last_ns) / NS:.1f} s')]
+
+    def status(self):
+        """Return the 'critical_speed' AlarmStatus (worst band named in the message)."""
+        rpm = self._last_rpm
+        values = {'speed_rpm': _fmt(rpm), 'speed_hz': _fmt(rpm / 60.0, 2),
+                  'implausible_speed_samples': str(self.implausible),
+                  'last_event': self.last_event}
+        nearest = min(self._bands, key=lambda b: abs(rpm - b.critical.rpm), default=None)
+        if nearest is not None and math.isfinite(rpm):
+            c = nearest.critical
+            values.update({
+                'nearest_critical_rpm': _fmt(c.rpm), 'nearest_mode': str(c.mode_index),
+                'separation_pct': _fmt(separation_pct(rpm, c.rpm)),
+                'required_margin_pct': _fmt(nearest.margin_pct)})
+        level = self.level
+        inside = [b for b in self._bands if b.entry_ns is not None]
+        if level == STALE:
+            message = 'no speed data'
+        elif inside:
+            worst = max(inside, key=lambda b: (b.tripped, -abs(rpm - b.critical.rpm)))
+            dwell_s = (self._last_ns - worst.entry_ns) / NS
+            what = 'dwelling' if worst.tripped else 'inside'
+            message = (f'{what} {worst.margin_pct:.1f} % margin of critical speed '
+                       f'{worst.label()} for {dwell_s:.1f} s')
+        else:
+            message = 'clear of all critical speeds'
+        return AlarmStatus(self.SOURCE, level, message, values)
+
+
+class VibrationLevelMonitor:
+    """
+    RMS velocity of one sensor against alert/danger setpoints (mm/s).
+
+    The default setpoints are the ISO 20816-3 group 2 flexible-support
+    zone boundaries B/C and C/D; ``passing_multiplier`` scales them while the
+    speed is inside a critical-speed margin (an expected transient).
+    """
+
+    def __init__(self, sensor, config=SetpointConfig(ISO_20816_ZONES_MM_S[1],
+                                                     ISO_20816_ZONES_MM_S[2]),
+                 passing_multiplier=2.0):
+        """Watch ``sensor`` with a SetpointConfig in mm/s RMS."""
+        self.sensor = sensor
+        self.source = f'vibration_level/{sensor}'
+        self.alarm = AlertDangerAlarm(config)
+        self.passing_multiplier = float(passing_multiplier)
+        self.velocity_rms_mm_s = math.nan
+        self.multiplier = 1.0
+
+    def update(self, velocity_rms_mm_s, stamp_ns, passing):
+        """Feed one overall level; return the level-change events."""
+        before = self.alarm.level
+        self.multiplier = self.passing_multiplier if passing else 1.0
+        self.velocity_rms_mm_s = velocity_rms_mm_s
+        level = self.alarm.update(velocity_rms_mm_s, stamp_ns, self.multiplier)
+        if level == before:
+            return []
+        return [AlarmEvent(stamp_ns, self.source, level, 'level',
+                           f'{self.sensor}: {LEVEL_NAMES[level]} '
+                           f'at {velocity_rms_mm_s:.2f} mm/s RMS')]
+
+    def status(self):
+        """Return the 'vibration_level/<sensor>' AlarmStatus with the ISO 20816 zone."""
+        v = self.velocity_rms_mm_s
+        zone = 'ABCD'[int(np.searchsorted(ISO_20816_ZONES_MM_S, v, side='right'))] \
+            if math.isfinite(v) else '-'
+        c = self.alarm.config
+        level = self.alarm.level
+        message = (f'{v:.2f} mm/s RMS, zone {zone}' if math.isfinite(v) else 'no level yet')
+        if self.multiplier != 1.0:
+            message += f' (setpoints x{self.multiplier:g} while passing a critical speed)'
+        return AlarmStatus(self.source, level, message, {
+            'velocity_rms_mm_s': _fmt(v, 3), 'zone': zone,
+            'alert_mm_s': _fmt(c.alert * self.multiplier, 2),
+            'danger_mm_s': _fmt(c.danger * self.multiplier, 2)})
+
+
+@dataclass(frozen=True)
+class ModelDriftConfig:
+    """
+    Model drift settings.
+
+    A predicted natural frequency is matched against measured peaks within
+    ``search_pct``; a nearest peak further than ``tolerance_pct`` for
+    ``on_delay_s`` raises WARN. Peaks within ``order_exclusion_pct`` of an
+    order line are forced response, not resonance, and are ignored. The
+    measured frequency is the median of the last ``averages`` matched peaks
+    (a resonance peak in a running spectrum jitters by about a bin).
+    """
+
+    tolerance_pct: float = 5.0
+    averages: int = 8
+    search_pct: float = 25.0
+    order_exclusion_pct: float = 2.0
+    on_delay_s: float = 10.0
+    off_delay_s: float = 5.0
+
+
+class ModelDriftMonitor:
+    """Measured resonance peaks against the predicted natural frequencies at the running speed."""
+
+    SOURCE = 'model_drift'
+
+    def __init__(self, config=ModelDriftConfig()):
+        """Start with no modes."""
+        self.config = config
+        self._alarms = {}
+        self._last = {}
+        self._history = {}
+
+    def update(self, stamp_ns, peaks_hz, modes, order_hz):
+        """
+        Compare one spectrum's peaks with the modes; return level-change events.
+
+        ``peaks_hz`` (k,) measured peak frequencies; ``modes`` a ModesAtSpeed;
+        ``order_hz`` (n_orders,) order-line frequencies at the running speed.
+        """
+        cfg = self.config
+        peaks = np.asarray(peaks_hz, dtype=np.float64)
+        if peaks.size and np.size(order_hz):
+            near = np.abs(peaks[:, None] / np.asarray(order_hz)[None, :] - 1.0)
+            peaks = peaks[~np.any(near * 100.0 <= cfg.order_exclusion_pct, axis=1)]
+        events = []
+        setpoints = SetpointConfig(cfg.tolerance_pct, math.inf, 0.2, cfg.on_delay_s,
+                                   cfg.off_delay_s)
+        for index, f_pred, family, whirl in zip(modes.mode_index, modes.frequency_hz,
+                                                modes.family, modes.whirl):
+            if not f_pred > 0:
+                continue
+            alarm = self._alarms.setdefault(int(index), AlertDangerAlarm(setpoints))
+            error_pct = (peaks / f_pred - 1.0) * 100.0
+            inside = np.abs(error_pct) <= cfg.search_pct
+            if not np.any(inside):
+                continue
+            best = np.argmin(np.abs(np.where(inside, error_pct, np.inf)))
+            history = self._history.setdefault(int(index), deque(maxlen=cfg.averages))
+            history.append(peaks[best])
+            f_meas = float(np.median(history))
+            error = (f_meas / f_pred - 1.0) * 100.0
+            before = alarm.level
+            alarm.update(abs(error), stamp_ns)
+            self._last[int(index)] = (f'{family} {whirl}', float(f_pred), f_meas, error)
+            if alarm.level != before:
+                events.append(AlarmEvent(stamp_ns, self.SOURCE, alarm.level, 'level',
+                                         self._describe(int(index))))
+        return events
+
+    def _describe(self, index):
+        """Return 'mode i (family whirl) predicted .. Hz, measured .. Hz (error %)'."""
+        name, f_pred, f_meas, err = self._last[index]
+        return (f'mode {index} ({name}) predicted {f_pred:.1f} Hz, measured {f_meas:.1f} Hz '
+                f'({err:+.1f} %)')
+
+    def status(self):
+        """Return the 'model_drift' AlarmStatus naming every drifted mode and its error."""
+        drifted = [i for i, a in self._alarms.items() if a.level > OK]
+        values = {}
+        for index, (_, f_pred, f_meas, err) in sorted(self._last.items()):
+            values[f'mode_{index}_predicted_hz'] = _fmt(f_pred, 2)
+            values[f'mode_{index}_measured_hz'] = _fmt(f_meas, 2)
+            values[f'mode_{index}_error_pct'] = _fmt(err, 1)
+        if drifted:
+            message = '; '.join(self._describe(i) for i in sorted(drifted))
+        else:
+            message = f'{len(self._last)} modes matched within {self.config.tolerance_pct:g} %'
+        return AlarmStatus(self.SOURCE, WARN if drifted else OK, message, values)
+
+
+@dataclass(frozen=True)
+class SensorHealthConfig:
+    """
+    Sensor health settings.
+
+    ``stale_timeout_s`` no data for longer -> STALE; ``full_scale_m_s2``
+    input range (a block with more than ``clip_fraction`` of its samples at
+    >= 99 % of it is clipped); ``flat_ptp_m_s2`` a block whose peak-to-peak is
+    at most this is flat-lined; ``gap_samples`` a stamp later than expected
+    by more than this many sample periods is a gap; ``hold_s`` how long a
+    bad block keeps the WARN.
+    """
+
+    stale_timeout_s: float = 1.0
+    full_scale_m_s2: float = 490.3
+    clip_fraction: float = 0.001
+    flat_ptp_m_s2: float = 1e-4
+    gap_samples: float = 1.5
+    hold_s: float = 2.0
+
+
+@dataclass
+class BlockCheck:
+    """
+    Verdict on one vibration block.
+
+    ``drop`` do not use it (time backwards / overlap); ``restart`` the
+    stream is discontinuous before it (gap, rate or channel change);
+    ``bad`` (n_channels,) bool, channels with NaN/inf, clipping or a flat
+    line; ``samples`` float64 copy with non-finite values set to 0.
+    """
+
+    drop: bool
+    restart: bool
+    bad: np.ndarray
+    samples: np.ndarray
+
+
+_COUNTERS = ('blocks', 'nonfinite_blocks', 'clipped_blocks', 'flat_blocks')
+
+
+class SensorHealthMonitor:
+    """Counts and reports bad data per vibration channel and for the speed; never raises."""
+
+    def __init__(self, config=SensorHealthConfig()):
+        """Start with nothing seen (every source STALE)."""
+        self.config = config
+        self.stream = {'gaps': 0, 'time_backwards': 0, 'restarts': 0, 'malformed': 0}
+        self.speed = {'samples': 0, 'nonfinite': 0, 'time_backwards': 0, 'implausible': 0}
+        self._channels = {}
+        self._last_block = None
+        self._speed_ns = None
+        self._speed_problem_ns = None
+        self._now_ns = None
+
+    def check_block(self, block):
+        """Return the BlockCheck of a VibrationBlock and count its problems."""
+        cfg = self.config
+        fs, n = block.sample_rate_hz, block.samples.shape[0]
+        self._now_ns = block.stamp_ns if self._now_ns is None else max(self._now_ns,
+                                                                       block.stamp_ns)
+        restart = False
+        last = self._last_block
+        if last is not None:
+            expected = last[0] + int(round(last[1] * 1e9 / last[2]))
+            tolerance = cfg.gap_samples * 1e9 / fs
+            if (block.channels, fs) != (last[3], last[2]):
+                self.stream['restarts'] += 1
+                restart = True
+            elif block.stamp_ns < expected - tolerance:
+                self.stream['time_backwards'] += 1
+                return BlockCheck(True, False, np.zeros(len(block.channels), bool), None)
+            elif block.stamp_ns > expected + tolerance:
+                self.stream['gaps'] += 1
+                restart = True
+        self._last_block = (block.stamp_ns, n, fs, block.channels)
+        samples = np.asarray(block.samples, dtype=np.float64)
+        finite = np.isfinite(samples)
+        nonfinite = ~finite.all(axis=0)
+        if nonfinite.any():
+            samples = np.where(finite, samples, 0.0)
+        clipped = (np.abs(samples) >= 0.99 * cfg.full_scale_m_s2).mean(axis=0) > cfg.clip_fraction
+        flat = np.ptp(samples, axis=0) <= cfg.flat_ptp_m_s2 if n else np.ones_like(clipped)
+        for i, name in enumerate(block.channels):
+            ch = self._channels.setdefault(name, dict.fromkeys(_COUNTERS, 0) | {
+                'last_ns': None, 'problem_ns': None, 'problem': ''})
+            ch['blocks'] += 1
+            ch['last_ns'] = block.stamp_ns
+            problems = [label for flag, label, key in (
+                (nonfinite[i], 'NaN/inf samples', 'nonfinite_blocks'),
+                (clipped[i], 'clipped', 'clipped_blocks'),
+                (flat[i] and not nonfinite[i], 'flat-lined', 'flat_blocks')) if flag]
+            for flag, key in ((nonfinite[i], 'nonfinite_blocks'), (clipped[i], 'clipped_blocks'),
+                              (flat[i] and not nonfinite[i], 'flat_blocks')):
+                ch[key] += int(bool(flag))
+            if problems:
+                ch['problem_ns'], ch['problem'] = block.stamp_ns, ', '.join(problems)
+        return BlockCheck(False, restart, nonfinite | clipped | flat, samples)
+
+    def check_speed(self, sample, index):
+        """Return True when shaft ``index`` of a SpeedSample is usable; count problems."""
+        self.speed['samples'] += 1
+        self._now_ns = sample.stamp_ns if self._now_ns is None else max(self._now_ns,
+                                                                        sample.stamp_ns)
+        value = float(sample.velocity_rad_s[index])
+        if not math.isfinite(value):
+            self.speed['nonfinite'] += 1
+            self._speed_problem_ns = sample.stamp_ns
+            return False
+        if self._speed_ns is not None and sample.stamp_ns <= self._speed_ns:
+            self.speed['time_backwards'] += 1
+            self._speed_problem_ns = sample.stamp_ns
+            return False
+        self._speed_ns = sample.stamp_ns
+        return True
+
+    def speed_problem(self, stamp_ns, counter):
+        """Count a speed sample rejected elsewhere (e.g. 'implausible') and raise the WARN."""
+        self.speed[counter] += 1
+        self._speed_problem_ns = stamp_ns
+
+    @property
+    def now_ns(self):
+        """Latest time seen (ns): data stamps or the clock given to :meth:`tick`."""
+        return self._now_ns
+
+    def tick(self, now_ns):
+        """Advance the clock used for staleness (ns of the node clock)."""
+        self._now_ns = now_ns if self._now_ns is None else max(self._now_ns, now_ns)
+
+    def _level(self, last_ns, problem_ns):
+        """Return STALE / WARN / OK from the last data time and the last problem time."""
+        cfg = self.config
+        if last_ns is None or self._now_ns - last_ns > cfg.stale_timeout_s * NS:
+            return STALE
+        if problem_ns is not None and self._now_ns - problem_ns <= cfg.hold_s * NS:
+            return WARN
+        return OK
+
+    def statuses(self, channels=()):
+        """Return the 'sensor_health/<name>' AlarmStatus list (speed first, then channels)."""
+        speed_level = self._level(self._speed_ns, self._speed_problem_ns)
+        speed_msg = {STALE: 'no speed data', WARN: 'bad speed samples', OK: 'ok'}[speed_level]
+        out = [AlarmStatus('sensor_health/speed', speed_level, speed_msg,
+                           {k: str(v) for k, v in self.speed.items()})]
+        for name in channels or tuple(self._channels):
+            ch = self._channels.get(name, {'last_ns': None, 'problem_ns': None})
+            level = self._level(ch['last_ns'], ch['problem_ns'])
+            message = {STALE: 'no vibration data', WARN: ch.get('problem', ''), OK: 'ok'}[level]
+            values = {k: str(ch.get(k, 0)) for k in _COUNTERS}
+            values.update({k: str(v) for k, v in self.stream.items()})
+            out.append(AlarmStatus(f'sensor_health/{name}', level, message, values))
+        return out
+
+
+class FirstOut:
+    """
+    First-out indication across alarm sources.
+
+    The first source to reach WARN (alert) and the first to reach ERROR
+    (danger) since every source was last OK are remembered until all are
+    OK again. STALE does not count as an alarm here.
+    """
+
+    def __init__(self):
+        """Start with no first-out."""
+        self.alert = None
+        self.danger = None
+
+    def update(self, statuses):
+        """Update from the current AlarmStatus list (in priority order)."""
+        active = [s for s in statuses if s.level in (WARN, ERROR)]
+        if not active:
+            self.alert = self.danger = None
+            return
+        if self.alert is None:
+            self.alert = active[0].source
+        if self.danger is None:
+            self.danger = next((s.source for s in active if s.level == ERROR), None)
+
+    def mark(self, statuses):
+        """Add a 'first_out' value ('alert'/'danger'/'alert,danger') to the first-out statuses."""
+        for s in statuses:
+            tags = [t for t, src in (('alert', self.alert), ('danger', self.danger))
+                    if src == s.source]
+            if tags:
+                s.values['first_out'] = ','.join(tags)
+        return statuses

@@ -1,0 +1,223 @@
+"""
+Vibration signal processing on sample arrays (pure numpy/scipy, no ROS).
+
+Conventions: samples are acceleration in m/s^2 with shape (n_samples,
+n_channels); spectra have shape (n_freq, n_channels) on the one-sided
+frequency grid ``np.fft.rfftfreq(nperseg, 1 / fs)``. ``psd`` is the power
+spectral density in (m/s^2)^2/Hz (window power corrected, so band integrals
+give RMS values); ``amplitude`` the peak amplitude spectrum in m/s^2
+(window coherent-gain corrected, so a sine of amplitude A reads A).
+
+Overall levels follow ISO 20816: RMS acceleration and RMS velocity in a
+band (default 10-1000 Hz), velocity by frequency-domain integration
+(PSD_v = PSD_a / (2 pi f)^2). Order tracking is computed (not resampled):
+each order's complex amplitude is the windowed projection of the segment on
+exp(j * order * theta(t)), theta the shaft angle of the reference shaft.
+"""
+from collections import deque
+from dataclasses import dataclass
+import math
+
+import numpy as np
+from scipy import signal
+
+
+@dataclass(frozen=True)
+class SpectrumConfig:
+    """
+    Spectral analysis settings.
+
+    ``nperseg`` samples per FFT segment; ``overlap`` fraction of a segment
+    shared with the next (0 <= overlap < 1); ``window`` a scipy.signal window
+    name; ``averages`` number of segments in the linear PSD average;
+    ``band_hz`` (low, high) band of the overall levels in Hz.
+    """
+
+    nperseg: int = 4096
+    overlap: float = 0.5
+    window: str = 'hann'
+    averages: int = 4
+    band_hz: tuple = (10.0, 1000.0)
+
+    def __post_init__(self):
+        """Reject settings that cannot give a spectrum, naming the field."""
+        if int(self.nperseg) < 16:
+            raise ValueError(f'nperseg={self.nperseg}, must be >= 16 samples')
+        if not 0.0 <= float(self.overlap) < 1.0:
+            raise ValueError(f'overlap={self.overlap}, must be in [0, 1)')
+        if int(self.averages) < 1:
+            raise ValueError(f'averages={self.averages}, must be >= 1')
+        lo, hi = self.band_hz
+        if not 0.0 <= lo < hi:
+            raise ValueError(f'band_hz={self.band_hz}, must be 0 <= low < high (Hz)')
+        try:
+            signal.get_window(self.window, 16)
+        except ValueError as exc:
+            raise ValueError(
+                f'window={self.window!r} is not a scipy.signal window: {exc}') from None
+
+    @property
+    def hop(self):
+        """Return the samples between the starts of consecutive segments."""
+        return max(1, int(round(self.nperseg * (1.0 - self.overlap))))
+
+
+def window_weights(window, nperseg):
+    """Return (w (nperseg,), coherent gain sum(w), power sum(w^2)) of a periodic window."""
+    w = signal.get_window(window, nperseg, fftbins=True).astype(np.float64)
+    return w, float(w.sum()), float(np.dot(w, w))
+
+
+def segment_spectra(segments, fs, window):
+    """
+    Return (freqs_hz, amplitude, psd) of windowed segments.
+
+    ``segments`` (..., nperseg, n_channels) m/s^2; ``amplitude`` peak m/s^2
+    and ``psd`` (m/s^2)^2/Hz, both (..., n_freq, n_channels).
+    """
+    nperseg = segments.shape[-2]
+    w, coherent, power = window_weights(window, nperseg)
+    spec = np.fft.rfft(segments * w[:, None], axis=-2)
+    mag2 = spec.real ** 2 + spec.imag ** 2
+    one_sided = np.full(mag2.shape[-2], 2.0)
+    one_sided[0] = 1.0
+    if nperseg % 2 == 0:
+        one_sided[-1] = 1.0
+    psd = mag2 * (one_sided / (fs * power))[:, None]
+    amplitude = np.sqrt(mag2) * (one_sided / coherent)[:, None]
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), amplitude, psd
+
+
+def welch_psd(samples, fs, config=SpectrumConfig()):
+    """Return (freqs_hz, psd (n_freq, n_channels)) by Welch's method over a whole record."""
+    nperseg = min(int(config.nperseg), samples.shape[0])
+    return signal.welch(samples, fs=fs, window=config.window, nperseg=nperseg,
+                        noverlap=nperseg - min(config.hop, nperseg), axis=0,
+                        scaling='density', detrend=False)
+
+
+def band_rms(freqs_hz, psd, band_hz, quantity='acceleration'):
+    """
+    Return the RMS (n_channels,) of ``psd`` (n_freq, n_channels) over ``band_hz``.
+
+    ``quantity`` 'acceleration' gives m/s^2 RMS; 'velocity' integrates once
+    in the frequency domain and gives m/s RMS. DC is never included.
+    """
+    lo, hi = band_hz
+    keep = (freqs_hz >= lo) & (freqs_hz <= hi) & (freqs_hz > 0)
+    df = freqs_hz[1] - freqs_hz[0]
+    part = psd[keep]
+    if quantity == 'velocity':
+        part = part / ((2 * np.pi * freqs_hz[keep]) ** 2)[:, None]
+    elif quantity != 'acceleration':
+        raise ValueError(f"quantity={quantity!r}, allowed 'acceleration' or 'velocity'")
+    return np.sqrt(part.sum(axis=0) * df)
+
+
+def order_amplitudes(segment, fs, theta, orders, window):
+    """
+    Return the complex order amplitudes (n_orders, n_channels) of one segment.
+
+    ``segment`` (nperseg, n_channels) m/s^2; ``theta`` (nperseg,) reference
+    shaft angle in rad at each sample; ``orders`` (n_orders,) multiples of
+    the reference speed. Modulus = peak acceleration (m/s^2) of that order,
+    argument = phase (rad) against the shaft angle (the order's cosine peaks
+    at theta = -phase / order).
+    """
+    w, coherent, _ = window_weights(window, segment.shape[0])
+    phase = np.outer(np.asarray(orders, dtype=np.float64), theta)
+    # Real BLAS products on a contiguous copy: a strided or mixed complex @ real
+    # product falls off BLAS and is two orders of magnitude slower.
+    data = np.ascontiguousarray(segment, dtype=np.float64)
+    re = (np.cos(phase) * w) @ data
+    im = (np.sin(phase) * w) @ data
+    return (2.0 / coherent) * (re - 1j * im)
+
+
+def pick_peaks(freqs_hz, spectrum, count=8, prominence_db=6.0, band_hz=(0.0, math.inf)):
+    """
+    Return (freq_hz (k,), value (k,)) of the ``count`` most prominent peaks, strongest first.
+
+    ``spectrum`` (n_freq,) a PSD or amplitude spectrum; prominence in dB of
+    10*log10(spectrum); peak frequencies refined by parabolic interpolation
+    of the log spectrum (accurate to a small fraction of a bin).
+    """
+    level = 10.0 * np.log10(np.maximum(spectrum, np.finfo(float).tiny))
+    lo, hi = band_hz
+    idx, props = signal.find_peaks(level, prominence=prominence_db)
+    idx_keep = (freqs_hz[idx] >= lo) & (freqs_hz[idx] <= hi) & (idx > 0) & (idx < level.size - 1)
+    idx, prominence = idx[idx_keep], props['prominences'][idx_keep]
+    idx = idx[np.argsort(prominence)[::-1][:count]]
+    left, mid, right = level[idx - 1], level[idx], level[idx + 1]
+    denom = left - 2 * mid + right
+    shift = np.where(denom < 0, 0.5 * (left - right) / np.where(denom < 0, denom, -1.0), 0.0)
+    df = freqs_hz[1] - freqs_hz[0]
+    return freqs_hz[idx] + shift * df, spectrum[idx]
+
+
+@dataclass
+class SpectrumFrame:
+    """
+    Result of one FFT segment of the streaming analysis.
+
+    ``stamp_ns`` time of the segment centre; ``amplitude`` peak m/s^2 of this
+    segment and ``psd`` the running average of the last ``averages``
+    segments, both (n_freq, n_channels); ``segment`` the raw samples
+    (nperseg, n_channels) for order tracking; ``start_ns`` first sample time.
+    """
+
+    stamp_ns: int
+    start_ns: int
+    freqs_hz: np.ndarray
+    amplitude: np.ndarray
+    psd: np.ndarray
+    segment: np.ndarray
+
+
+class StreamingSpectrum:
+    """
+    Overlapped, windowed FFT of a continuous multi-channel sample stream.
+
+    Feed contiguous blocks with :meth:`feed`; every completed segment gives a
+    SpectrumFrame. :meth:`reset` drops the buffered samples (after a gap).
+    """
+
+    def __init__(self, config, sample_rate_hz, n_channels):
+        """Set up for ``n_channels`` channels at ``sample_rate_hz`` Hz."""
+        self.config = config
+        self.fs = float(sample_rate_hz)
+        self.n_channels = int(n_channels)
+        self._history = deque(maxlen=int(config.averages))
+        self.reset()
+
+    def reset(self):
+        """Forget buffered samples and the PSD average (the next block starts fresh)."""
+        self._pending = np.zeros((0, self.n_channels), dtype=np.float64)
+        self._history.clear()
+
+    def feed(self, samples, stamp_ns):
+        """
+        Append ``samples`` (n, n_channels) whose first sample is at ``stamp_ns``.
+
+        Returns the list of SpectrumFrame completed by this block.
+        """
+        # Anchor every segment to this block's stamp so rounding never accumulates.
+        data_ns = int(stamp_ns) - int(round(self._pending.shape[0] * 1e9 / self.fs))
+        data = np.concatenate([self._pending, samples], axis=0)
+        nperseg, hop = int(self.config.nperseg), self.config.hop
+        n_seg = 0 if data.shape[0] < nperseg else 1 + (data.shape[0] - nperseg) // hop
+        frames = []
+        if n_seg:
+            view = np.lib.stride_tricks.sliding_window_view(data, nperseg, axis=0)[::hop][:n_seg]
+            segments = np.swapaxes(view, 1, 2)
+            freqs, amplitude, psd = segment_spectra(segments, self.fs, self.config.window)
+            half_ns = int(round(nperseg * 0.5e9 / self.fs))
+            for k in range(n_seg):
+                self._history.append(psd[k])
+                start_ns = data_ns + int(round(k * hop * 1e9 / self.fs))
+                frames.append(SpectrumFrame(
+                    stamp_ns=start_ns + half_ns, start_ns=start_ns, freqs_hz=freqs,
+                    amplitude=amplitude[k], psd=sum(self._history) / len(self._history),
+                    segment=segments[k]))
+        self._pending = data[n_seg * hop:].copy()
+        return frames

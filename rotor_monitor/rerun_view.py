@@ -1,0 +1,378 @@
+"""
+Test-cell dashboard in Rerun, fed from a queue so ROS callbacks never wait.
+
+:class:`RerunView` takes records (SpeedSample, VibrationBlock, Prediction,
+ComparatorOutput) through :meth:`RerunView.submit`, which only appends to a
+bounded queue (the oldest item is dropped and counted when full); a worker
+thread logs them. Sinks (any combination): spawn a viewer, serve gRPC on
+127.0.0.1 for a web viewer, save an .rrd file.
+
+Entities (timeline ``stamp`` = message time):
+
+* ``speed/rpm`` reference speed; ``signal/<ch>`` decimated acceleration;
+* ``spectrum/<ch>`` latest amplitude spectrum (BarChart, abscissa Hz);
+* ``waterfall/time/<ch>`` spectrogram rows (recent frames x Hz, dB) and
+  ``waterfall/speed/<ch>`` (speed bins x Hz, dB, latest spectrum per bin);
+* ``overall/<ch>/velocity_rms_mm_s``, ``orders/<ch>/<o>x`` order amplitudes
+  (mm/s peak) against time, ``order_tracks/<ch>/<o>x`` the same against
+  speed (2-D plot: x rpm, y mm/s, one point per spectrum frame);
+* ``campbell/modes/<i>``, ``campbell/orders/<o>x``, ``campbell/critical_speeds``,
+  ``campbell/operating_range``, ``campbell/operating_point``,
+  ``campbell/measured_peaks`` (2-D plot: x rpm, y Hz);
+* ``alarms/log`` the alarm log (TextLog).
+
+2-D plots (Campbell, order tracks) are in data units under a root whose
+transform flips y up and scales it to a square view; their views show every
+point logged up to the time cursor, so the worker keeps no growing history.
+"""
+from collections import deque
+from dataclasses import dataclass
+import math
+import os
+import socket
+import subprocess
+import threading
+import time
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+import rerun_cli
+from rotor_monitor.comparator import ComparatorOutput
+from rotor_monitor.records import (
+    AlarmEvent, ERROR, OK, Prediction, SpeedSample, STALE, VibrationBlock, WARN)
+
+TEXT_LEVEL = {OK: rr.TextLogLevel.INFO, WARN: rr.TextLogLevel.WARN,
+              ERROR: rr.TextLogLevel.ERROR, STALE: rr.TextLogLevel.DEBUG}
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class RerunSinks:
+    """
+    Where the dashboard goes.
+
+    ``spawn`` start a local viewer; ``serve_grpc`` serve on 127.0.0.1 at
+    ``grpc_port`` (a viewer connects to ``rerun+http://127.0.0.1:<port>/proxy``,
+    e.g. through an SSH tunnel); ``save_path`` write an .rrd file ('' = none).
+    """
+
+    spawn: bool = False
+    serve_grpc: bool = False
+    grpc_port: int = 9876
+    save_path: str = ''
+
+    @property
+    def enabled(self):
+        """Return True when at least one sink is chosen."""
+        return self.spawn or self.serve_grpc or bool(self.save_path)
+
+
+def _stamp(ns):
+    """Return integer ns as a numpy datetime64 (ns) for the ``stamp`` timeline."""
+    return np.datetime64(int(ns), 'ns')
+
+
+def _db(values):
+    """Return 20 log10 of an amplitude array (floored at -200 dB)."""
+    return 20.0 * np.log10(np.maximum(values, 1e-10))
+
+
+def blueprint(channels=()):
+    """Return the test-cell dashboard layout for ``channels``."""
+    first = channels[0] if channels else ''
+    # 2-D plots accumulate points over the whole run (up to the time cursor).
+    history = rrb.VisibleTimeRange('stamp', start=rrb.TimeRangeBoundary.infinite(),
+                                   end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin='speed', name='Speed (rpm)'),
+                rrb.TimeSeriesView(origin='overall', name='Overall velocity RMS (mm/s)'),
+                rrb.TimeSeriesView(origin='orders', name='Order amplitudes (mm/s)'),
+            ),
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin='signal', name='Acceleration (m/s^2)'),
+                rrb.BarChartView(origin='spectrum', name='Spectrum (m/s^2 peak vs Hz)'),
+                rrb.TensorView(origin=f'waterfall/time/{first}', name='Waterfall vs time'),
+                rrb.TensorView(origin=f'waterfall/speed/{first}', name='Waterfall vs speed'),
+            ),
+            rrb.Horizontal(
+                rrb.Spatial2DView(origin='campbell', name='Campbell (rpm vs Hz)',
+                                  time_ranges=history),
+                rrb.Spatial2DView(origin='order_tracks', name='Order tracks (rpm vs mm/s)',
+                                  time_ranges=history),
+                rrb.TextLogView(origin='alarms', name='Alarm log'),
+            ),
+        ),
+        rrb.TimePanel(timeline='stamp'),
+        collapse_panels=True,
+    )
+
+
+class RerunView:
+    """
+    Non-blocking Rerun logger for the comparator's records.
+
+    ``queue_size`` items are buffered; ``decimate_hz`` target rate of the
+    logged time signals; ``max_freq_hz`` top of the logged spectra;
+    ``waterfall_rows`` frames kept in the time waterfall; ``speed_bins``
+    (low, high, step) rpm of the speed waterfall rows.
+    """
+
+    def __init__(self, sinks, application_id='rotor_monitor', recording_id=None,
+                 queue_size=256, decimate_hz=500.0, max_freq_hz=1000.0, waterfall_rows=200,
+                 speed_bins=(0.0, 8000.0, 100.0), start=True):
+        """Open the sinks and start the worker (unless ``start`` is False)."""
+        self.sinks = sinks
+        self.decimate_hz = float(decimate_hz)
+        self.max_freq_hz = float(max_freq_hz)
+        self.waterfall_rows = int(waterfall_rows)
+        self.speed_edges = np.arange(*speed_bins)
+        self.dropped = 0
+        self.logged = 0
+        self.url = ''
+        self._queue = deque(maxlen=int(queue_size))
+        self._cond = threading.Condition()
+        self._closing = False
+        self._channels = ()
+        self._waterfall = {}
+        self._speed_waterfall = {}
+        self._tracks_scaled = False
+        self._server = None
+        self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        targets = [rr.FileSink(sinks.save_path)] if sinks.save_path else []
+        if sinks.serve_grpc:
+            self.url = self._start_server(int(sinks.grpc_port))
+            targets.append(rr.GrpcSink(self.url))
+        if sinks.spawn:
+            port = int(sinks.grpc_port) + 1 if sinks.serve_grpc else 9876
+            self.rec.spawn(port=port, connect=False)
+            targets.append(rr.GrpcSink(f'rerun+http://127.0.0.1:{port}/proxy'))
+        if targets:
+            self.rec.set_sinks(*targets)
+        self._worker = threading.Thread(target=self._run, name='rerun_view', daemon=True)
+        if start:
+            self._worker.start()
+
+    def _start_server(self, port, timeout_s=15.0):
+        """
+        Start a Rerun gRPC server bound to 127.0.0.1:``port``; return its URL.
+
+        rr.serve_grpc listens on every interface, so the server is the rerun
+        CLI in a child process with ``--bind 127.0.0.1`` (ended by close()).
+        """
+        env = dict(os.environ, TELEMETRY_ENABLED='false', RERUN_TELEMETRY_ENABLED='false')
+        # The native binary itself (not the python wrapper) so terminate() ends the server.
+        binary = os.environ.get('RERUN_CLI_PATH') or os.path.join(
+            os.path.dirname(rerun_cli.__file__), 'rerun')
+        self._server = subprocess.Popen(
+            [binary, '--serve-grpc', '--bind', '127.0.0.1', '--port', str(port)],
+            env=env, stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if self._server.poll() is not None:
+                break
+            try:
+                socket.create_connection(('127.0.0.1', port), timeout=0.2).close()
+                return f'rerun+http://127.0.0.1:{port}/proxy'
+            except OSError:
+                time.sleep(0.1)
+        self._stop_server()
+        raise RuntimeError(f'rerun_grpc_port={port}: the Rerun gRPC server did not start '
+                           '(port in use?)')
+
+    def _stop_server(self):
+        """End the gRPC server child process, if this view started one."""
+        if self._server is not None:
+            self._server.terminate()
+            try:
+                self._server.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self._server.kill()
+                self._server.wait()
+            self._server = None
+
+    def start(self):
+        """Start the worker thread (when constructed with ``start=False``)."""
+        if not self._worker.is_alive():
+            self._worker.start()
+
+    def submit(self, record):
+        """Queue a record for logging without blocking; False when an older one was dropped."""
+        with self._cond:
+            full = len(self._queue) == self._queue.maxlen
+            if full:
+                self.dropped += 1
+            self._queue.append(record)
+            self._cond.notify()
+        return not full
+
+    def close(self, timeout_s=10.0):
+        """Log what is queued, stop the worker and flush the sinks."""
+        with self._cond:
+            self._closing = True
+            self._cond.notify()
+        if self._worker.is_alive():
+            self._worker.join(timeout_s)
+        self.rec.flush()
+        self.rec.disconnect()
+        self._stop_server()
+
+    def _run(self):
+        """Worker: take records off the queue and log them until closed."""
+        while True:
+            with self._cond:
+                while not self._queue and not self._closing:
+                    self._cond.wait()
+                if not self._queue:
+                    return
+                record = self._queue.popleft()
+            try:
+                self._log(record)
+                self.logged += 1
+            except Exception as exc:  # noqa: B902 - the dashboard must never stop the monitor
+                self.rec.log('alarms/log', rr.TextLog(f'dashboard: cannot log '
+                                                      f'{type(record).__name__}: {exc}',
+                                                      level=rr.TextLogLevel.WARN))
+
+    def _log(self, record):
+        """Dispatch one record to its logger."""
+        if isinstance(record, SpeedSample):
+            self._log_speed(record)
+        elif isinstance(record, VibrationBlock):
+            self._log_signal(record)
+        elif isinstance(record, Prediction):
+            self._log_prediction(record)
+        elif isinstance(record, ComparatorOutput):
+            self._log_output(record)
+        elif isinstance(record, AlarmEvent):
+            self._log_events([record])
+        else:
+            raise TypeError(f'unknown record type {type(record).__name__}')
+
+    def _log_speed(self, sample):
+        """Log every shaft speed in rpm."""
+        self.rec.set_time('stamp', timestamp=_stamp(sample.stamp_ns))
+        for name, omega in zip(sample.names, sample.velocity_rad_s):
+            self.rec.log(f'speed/{name}', rr.Scalars(float(omega) * RPM_PER_RAD_S))
+
+    def _log_signal(self, block):
+        """Log the decimated time signal of every channel (one column send per channel)."""
+        if block.channels != self._channels:
+            self._channels = tuple(block.channels)
+            self.rec.send_blueprint(blueprint(self._channels))
+        step = max(1, int(block.sample_rate_hz // self.decimate_hz))
+        samples = block.samples[::step]
+        times = block.stamp_ns + np.arange(samples.shape[0]) * int(step * 1e9
+                                                                   / block.sample_rate_hz)
+        index = [rr.TimeColumn('stamp', timestamp=times.astype('datetime64[ns]'))]
+        for i, name in enumerate(block.channels):
+            self.rec.send_columns(f'signal/{name}', indexes=index,
+                                  columns=rr.Scalars.columns(scalars=samples[:, i]))
+
+    def _plot_root(self, entity, x_max, y_max):
+        """Flip y up and scale y so an x_max by y_max plot shows square; return the y scale."""
+        scale = x_max / y_max if y_max > 0 else 1.0
+        self.rec.log(entity, rr.Transform3D(scale=[1.0, -scale, 1.0]), static=True)
+        return scale
+
+    def _log_prediction(self, prediction):
+        """Log the predicted Campbell diagram: modes, order lines, critical speeds, range."""
+        camp = prediction.campbell
+        speeds = np.asarray(camp.speeds_rpm, dtype=float)
+        if speeds.size == 0:
+            return
+        f_max = max((float(np.max(m.frequency_hz)) for m in camp.modes), default=100.0)
+        rpm_max = float(speeds[-1])
+        self._plot_root('campbell', rpm_max, f_max)
+        for m in camp.modes:
+            self.rec.log(f'campbell/modes/{m.index}', rr.LineStrips2D(
+                [np.column_stack([speeds, m.frequency_hz])],
+                labels=[f'mode {m.index} {m.family} {m.whirl}'], radii=rr.Radius.ui_points(1.5)),
+                static=True)
+        for order in camp.orders:
+            self.rec.log(f'campbell/orders/{order:g}x', rr.LineStrips2D(
+                [[[0.0, 0.0], [rpm_max, order * rpm_max / 60.0]]], labels=[f'{order:g}x'],
+                colors=[[150, 150, 150]], radii=rr.Radius.ui_points(1.0)), static=True)
+        cs = prediction.critical_speeds
+        self.rec.log('campbell/critical_speeds', rr.Points2D(
+            [[c.rpm, c.frequency_hz] for c in cs] or np.zeros((0, 2)),
+            labels=[f'{c.rpm:.0f} rpm' for c in cs], colors=[[255, 80, 0]],
+            radii=rr.Radius.ui_points(4.0)), static=True)
+        lo, hi = camp.operating_range_rpm
+        if math.isfinite(lo) and math.isfinite(hi):
+            self.rec.log('campbell/operating_range', rr.LineStrips2D(
+                [[[lo, 0.0], [lo, f_max]], [[hi, 0.0], [hi, f_max]]],
+                colors=[[0, 160, 0]], labels=['min', 'max']), static=True)
+
+    def _log_output(self, out):
+        """Log spectra, waterfalls, overall levels, order tracks, peaks and events."""
+        for frame in out.spectra[-1:]:
+            self.rec.set_time('stamp', timestamp=_stamp(frame.stamp_ns))
+            keep = frame.freqs_hz <= self.max_freq_hz
+            freqs = frame.freqs_hz[keep]
+            for i, name in enumerate(out.channels):
+                amplitude = frame.amplitude[keep, i]
+                self.rec.log(f'spectrum/{name}', rr.BarChart(amplitude, abscissa=freqs))
+                self._log_waterfalls(name, _db(amplitude), out)
+        for overall in out.overall[-1:]:
+            for o in overall:
+                self.rec.set_time('stamp', timestamp=_stamp(o.stamp_ns))
+                self.rec.log(f'overall/{o.sensor}/velocity_rms_mm_s',
+                             rr.Scalars(o.velocity_rms_mm_s))
+        for track in out.orders[-1:]:
+            self._log_orders(track, out.channels)
+        for peaks in out.peaks[-1:]:
+            self.rec.set_time('stamp', timestamp=_stamp(peaks.stamp_ns))
+            self.rec.log('campbell/measured_peaks', rr.Points2D(
+                np.column_stack([np.full(peaks.freqs_hz.size, peaks.speed_rpm),
+                                 peaks.freqs_hz]), colors=[[0, 120, 255]],
+                radii=rr.Radius.ui_points(2.0)))
+        self._log_events(out.events)
+
+    def _log_waterfalls(self, name, row_db, out):
+        """Append a spectrum row to the time waterfall and into its speed bin."""
+        rows = self._waterfall.setdefault(name, deque(maxlen=self.waterfall_rows))
+        rows.append(row_db)
+        self.rec.log(f'waterfall/time/{name}', rr.Tensor(np.array(rows),
+                                                         dim_names=['frame', 'frequency']))
+        rpm = out.orders[-1].speed_rpm if out.orders else math.nan
+        if not math.isfinite(rpm) or self.speed_edges.size < 2:
+            return
+        grid = self._speed_waterfall.get(name)
+        if grid is None or grid.shape[1] != row_db.size:
+            grid = np.full((self.speed_edges.size, row_db.size), np.nan, np.float32)
+            self._speed_waterfall[name] = grid
+        k = int(np.clip(np.searchsorted(self.speed_edges, rpm) - 1, 0, grid.shape[0] - 1))
+        grid[k] = row_db
+        self.rec.log(f'waterfall/speed/{name}', rr.Tensor(
+            np.nan_to_num(grid, nan=float(np.nanmin(grid))),
+            dim_names=['speed_bin', 'frequency']))
+
+    def _log_orders(self, track, channels):
+        """Log order amplitudes (mm/s peak) against time and against speed."""
+        if not self._tracks_scaled:
+            self._plot_root('order_tracks', max(float(self.speed_edges[-1]), 1.0), 10.0)
+            self._tracks_scaled = True
+        self.rec.set_time('stamp', timestamp=_stamp(track.stamp_ns))
+        omega = track.speed_rpm / RPM_PER_RAD_S
+        velocity = track.amplitude / (track.orders[:, None] * omega) * 1e3
+        self.rec.log('campbell/operating_point', rr.Points2D(
+            np.column_stack([np.full(track.orders.size, track.speed_rpm),
+                             track.orders * track.speed_rpm / 60.0]),
+            labels=[f'{o:g}x' for o in track.orders], colors=[[255, 0, 0]],
+            radii=rr.Radius.ui_points(5.0)))
+        for i, name in enumerate(channels):
+            for j, order in enumerate(track.orders):
+                self.rec.log(f'orders/{name}/{order:g}x', rr.Scalars(float(velocity[j, i])))
+                self.rec.log(f'order_tracks/{name}/{order:g}x', rr.Points2D(
+                    [[track.speed_rpm, float(velocity[j, i])]], radii=rr.Radius.ui_points(1.5)))
+
+    def _log_events(self, events):
+        """Log alarm events to the alarm log."""
+        for event in events:
+            self.rec.set_time('stamp', timestamp=_stamp(event.stamp_ns))
+            self.rec.log('alarms/log', rr.TextLog(f'[{event.source}] {event.message}',
+                                                  level=TEXT_LEVEL.get(event.level)))

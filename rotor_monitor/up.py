@@ -1,0 +1,79 @@
+"""
+``rotor-monitor up --config CONFIG``: the whole node suite in one process.
+
+For machines without ``ros2 launch``: model_node and comparator_node (and,
+with ``--ingest``, ingest_node) share one MultiThreadedExecutor. Options
+map to node parameters; ``--params-file`` takes the usual ROS 2 YAML
+(node-name sections, e.g. config/model_node.yaml), and ``--namespace``
+puts every topic under the test cell's namespace.
+"""
+import math
+import os
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.parameter import Parameter
+from rotor_model.config import load_config
+
+
+def register(sub):
+    """Add the ``up`` subcommand."""
+    p = sub.add_parser('up', help='run model_node + comparator_node (+ ingest) in one process')
+    p.add_argument('--config', required=True, help='rig config YAML (rotor_model format)')
+    p.add_argument('--namespace', default='', help='ROS namespace of the test cell, e.g. /cell3')
+    p.add_argument('--params-file', action='append', default=[],
+                   help='ROS 2 parameters YAML (repeatable; node-name sections)')
+    p.add_argument('--use-sim-time', action='store_true', help='follow /clock (bag replay)')
+    p.add_argument('--ingest', action='store_true', help='also run ingest_node (CAN/log/bag)')
+    p.add_argument('--rerun-save', default='', metavar='RRD', help='save the dashboard .rrd')
+    p.add_argument('--rerun-serve', action='store_true',
+                   help='serve the dashboard over gRPC on 127.0.0.1')
+    p.add_argument('--rerun-port', type=int, default=9876, help='gRPC port (default 9876)')
+    p.add_argument('--rerun-spawn', action='store_true', help='spawn a local Rerun viewer')
+    p.add_argument('--duration', type=float, default=0.0,
+                   help='stop after this many seconds of wall time (0 = until Ctrl-C)')
+    p.set_defaults(func=run)
+
+
+def _node_kwargs(args, overrides):
+    """Return the Node keyword arguments: namespace, params files, overrides."""
+    cli_args = ['--ros-args']
+    for path in args.params_file:
+        if not os.path.isfile(path):
+            raise ValueError(f'--params-file {path!r}: no such file')
+        cli_args += ['--params-file', path]
+    params = [Parameter('use_sim_time', value=True)] if args.use_sim_time else []
+    params += [Parameter(name, value=value) for name, value in overrides.items()]
+    return {'namespace': args.namespace, 'cli_args': cli_args, 'parameter_overrides': params}
+
+
+def run(args):
+    """Check the config, start the nodes, spin until Ctrl-C or ``--duration``."""
+    load_config(args.config)  # a bad config fails here with the field named, not in a node
+    # Imported here so `rotor-monitor --help` works without a ROS middleware.
+    from rotor_monitor.comparator_node import ComparatorNode
+    from rotor_monitor.model_node import ModelNode
+    rclpy.init()
+    nodes = []
+    try:
+        nodes.append(ModelNode(**_node_kwargs(args, {'config': os.path.abspath(args.config)})))
+        nodes.append(ComparatorNode(**_node_kwargs(args, {
+            'rerun_save_path': args.rerun_save, 'rerun_serve_grpc': args.rerun_serve,
+            'rerun_grpc_port': args.rerun_port, 'rerun_spawn': args.rerun_spawn})))
+        if args.ingest:
+            from rotor_monitor.ingest_node import IngestNode
+            nodes.append(IngestNode(**_node_kwargs(args, {})))
+        executor = MultiThreadedExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        end = time.monotonic() + args.duration if args.duration > 0 else math.inf
+        while rclpy.ok() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in reversed(nodes):
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,245 @@
+"""Alarm state machines: delays, hysteresis, critical-speed approach/dwell/pass, health, drift."""
+import numpy as np
+import pytest
+from rotor_model.results import CampbellResult, CriticalSpeed, TrackedMode
+from rotor_monitor.alarms import (
+    AlertDangerAlarm, CriticalSpeedConfig, CriticalSpeedMonitor, FirstOut, ModelDriftConfig,
+    SetpointConfig, VibrationLevelMonitor)
+from rotor_monitor.comparator import Comparator, ComparatorConfig
+from rotor_monitor.dsp import SpectrumConfig
+from rotor_monitor.records import (
+    AlarmStatus, ERROR, OK, Prediction, SpeedSample, STALE, VibrationBlock, WARN)
+from scipy import signal
+
+S = 1_000_000_000
+RAD_S_PER_RPM = 2 * np.pi / 60
+
+
+def critical(rpm=3000.0, margin=10.0, mode=0, order=1.0):
+    """Return a CriticalSpeed at ``rpm`` with an API 684 margin of ``margin`` %."""
+    return CriticalSpeed(rpm, order, mode, rpm * order / 60, 'lateral', 'forward', 0.03, 16.7,
+                         margin, 20.0)
+
+
+def run_speed(monitor, times_s, rpms):
+    """Feed a speed trace; return (events, level after each sample)."""
+    events, levels = [], []
+    for t, rpm in zip(times_s, rpms):
+        events += monitor.update(int(t * S), float(rpm))
+        levels.append(monitor.level)
+    return events, levels
+
+
+def test_alert_danger_delays_and_hysteresis():
+    """On-delay filters short excursions; hysteresis and off-delay hold the alarm."""
+    alarm = AlertDangerAlarm(SetpointConfig(alert=4.5, danger=7.1, hysteresis=0.05,
+                                            on_delay_s=1.0, off_delay_s=2.0))
+    t = 0
+    for value in (5.0, 5.0, 1.0):  # 0.5 s above alert, then back: no alarm
+        assert alarm.update(value, t) == OK
+        t += S // 4
+    for k in range(5):  # 1 s above: alert
+        alarm.update(5.0, t + k * S // 4)
+    assert alarm.level == WARN
+    t += 2 * S
+    for k in range(20):  # inside the hysteresis band (4.4 > 4.5 * 0.95): stays WARN
+        assert alarm.update(4.4, t + k * S // 2) == WARN
+    t += 10 * S
+    alarm.update(4.0, t)
+    assert alarm.update(4.0, t + S) == WARN  # off-delay 2 s not over
+    assert alarm.update(4.0, t + 2 * S) == OK
+    alarm.update(9.0, t + 3 * S)  # straight to danger after the on-delay, both latched
+    assert alarm.update(9.0, t + 4 * S) == ERROR
+    assert alarm.update(float('nan'), t + 5 * S) == ERROR
+    with pytest.raises(ValueError, match='alert=5 must be <= danger=1'):
+        SetpointConfig(alert=5, danger=1)
+
+
+def test_critical_speed_fast_run_up_is_an_event_not_a_trip():
+    """A 500 rpm/s run-up through 3000 rpm +-10 % warns while inside, reports a pass, no ERROR."""
+    monitor = CriticalSpeedMonitor(CriticalSpeedConfig(dwell_time_s=5.0, off_delay_s=0.2))
+    monitor.set_critical_speeds([critical()])
+    t = np.arange(0, 8, 0.01)
+    events, levels = run_speed(monitor, t, 1500 + 500 * t)
+    assert ERROR not in levels
+    rpm = 1500 + 500 * t
+    inside = (rpm >= 3000 / 1.1) & (rpm <= 3000 / 0.9)  # API 684: margin of the running speed
+    assert np.all(np.array(levels)[inside] == WARN)
+    assert levels[-1] == OK
+    passes = [e for e in events if e.kind == 'critical_pass']
+    assert len(passes) == 1 and passes[0].message.startswith('run-up through critical speed 3000')
+    assert '500 rpm/s' in passes[0].message or '49' in passes[0].message
+
+
+def test_critical_speed_dwell_trips_after_dwell_time():
+    """Holding 2950 rpm inside the margin trips ERROR after dwell_time_s, not before."""
+    monitor = CriticalSpeedMonitor(CriticalSpeedConfig(dwell_time_s=5.0))
+    monitor.set_critical_speeds([critical()])
+    t = np.arange(0, 10, 0.05)
+    rpm = np.minimum(2000 + 1000 * t, 2950)  # margin entered at 3000 / 1.1 = 2727 rpm
+    events, levels = run_speed(monitor, t, rpm)
+    levels = np.array(levels)
+    t_in = t[np.argmax(rpm >= 3000 / 1.1)]
+    assert t_in == pytest.approx(0.75)
+    assert np.all(levels[t < t_in - 1e-9] == OK)
+    assert np.all(levels[(t >= t_in - 1e-9) & (t < t_in + 5 - 1e-9)] == WARN)
+    assert np.all(levels[t >= t_in + 5 - 1e-9] == ERROR)
+    dwell = [e for e in events if e.kind == 'critical_dwell']
+    assert len(dwell) == 1 and dwell[0].level == ERROR
+    assert dwell[0].stamp_ns == pytest.approx((t_in + 5) * S, abs=0.01 * S)
+    assert 'dwelling' in monitor.status().message
+
+
+def test_critical_speed_approach_hysteresis_and_coast_down():
+    """Approach and retreat is not a pass; hysteresis keeps WARN at the margin edge; coast-down."""
+    monitor = CriticalSpeedMonitor(CriticalSpeedConfig(hysteresis_pct=1.0, off_delay_s=0.0))
+    monitor.set_critical_speeds([critical()])
+    # Up to 2740 rpm (inside: 9.5 %), back to 2710 (10.7 %, inside margin + hysteresis),
+    # then 2600 (15.4 %: out).
+    events, levels = run_speed(monitor, [0, 1, 2, 3, 4], [2500, 2740, 2710, 2600, 2600])
+    assert levels == [OK, WARN, WARN, OK, OK]
+    assert [e.kind for e in events] == ['level', 'level', 'critical_approach', 'level']
+    # A coast-down 3500 -> 2500 recognised from above; a jump between samples too.
+    events, _ = run_speed(monitor, [5, 6, 7, 8, 9], [3500, 3100, 2950, 2800, 2500])
+    assert any(e.kind == 'critical_pass' and 'coast-down' in e.message for e in events)
+    events, levels = run_speed(monitor, [10, 10.1], [2500, 3400])
+    assert [e.kind for e in events if e.kind != 'level'] == ['critical_pass']
+    assert 'between two speed samples' in events[0].message
+    # A step from outside straight onto the critical speed is an entry, not a pass.
+    events, _ = run_speed(monitor, [11], [2000])  # 3400 -> 2000: coast-down between samples
+    assert [e.kind for e in events] == ['critical_pass']
+    events, levels = run_speed(monitor, [12], [3000.0000001])
+    assert levels == [WARN] and [e.kind for e in events] == ['level']
+
+
+def test_critical_speed_stale_and_implausible_speed():
+    """No speed -> STALE (never ERROR); a spike into the margin is implausible and ignored."""
+    monitor = CriticalSpeedMonitor(CriticalSpeedConfig(stale_timeout_s=1.0,
+                                                       max_acceleration_rpm_s=2000.0))
+    monitor.set_critical_speeds([critical()])
+    assert monitor.level == STALE
+    run_speed(monitor, [0.0, 0.1, 0.2], [1000, 1000, 1000])
+    assert monitor.level == OK
+    events, levels = run_speed(monitor, [0.3, 0.4], [3000, 1000])  # 20000 rpm/s spike
+    assert levels == [OK, OK] and monitor.implausible == 1
+    events = monitor.tick(int(1.5 * S))
+    assert monitor.level == STALE and events[0].level == STALE
+    assert monitor.status().message == 'no speed data'
+
+
+def test_vibration_level_multiplier_while_passing():
+    """Setpoints are multiplied while passing a critical; the ISO 20816 zone is reported."""
+    level = VibrationLevelMonitor('de_y', SetpointConfig(4.5, 7.1, on_delay_s=0.0),
+                                  passing_multiplier=2.0)
+    level.update(6.0, 0, passing=True)
+    assert level.alarm.level == OK
+    status = level.status()
+    assert status.values['zone'] == 'C' and status.values['alert_mm_s'] == '9.00'
+    level.update(6.0, S, passing=False)
+    assert level.alarm.level == WARN
+
+
+def test_first_out_marks_the_first_source():
+    """The first source to alarm keeps the first-out mark until every source is OK."""
+    first = FirstOut()
+    first.update([AlarmStatus('a', OK, ''), AlarmStatus('b', WARN, '')])
+    first.update([AlarmStatus('a', ERROR, ''), AlarmStatus('b', WARN, '')])
+    marked = first.mark([AlarmStatus('a', ERROR, ''), AlarmStatus('b', WARN, '')])
+    assert marked[0].values == {'first_out': 'danger'} and marked[1].values == {
+        'first_out': 'alert'}
+    first.update([AlarmStatus('a', OK, ''), AlarmStatus('b', STALE, '')])
+    assert first.alert is None and first.danger is None
+
+
+def sample_prediction(f_mode=48.0):
+    """Return a one-mode prediction (flat Campbell line at f_mode) and its 1x critical speed."""
+    speeds = np.array([0.0, 6000.0])
+    mode = TrackedMode(0, 'lateral', 'forward', np.full(2, f_mode), np.full(2, 0.02))
+    cs = [critical(rpm=f_mode * 60.0)]
+    return Prediction(cs, CampbellResult(speeds, [mode], [1.0], cs, (600.0, 1800.0)), 'test')
+
+
+def resonance_blocks(f_n, seconds, rpm, fs=5120.0, block=1024, seed=0, start_s=0.0):
+    """Yield (speed sample, vibration block) pairs: noise through a resonator + a 1x sine."""
+    rng = np.random.default_rng(seed)
+    b, a = signal.iirpeak(f_n, 20.0, fs)  # damping ratio 2.5 %
+    n_total = int(seconds * fs)
+    x = signal.lfilter(b, a, rng.standard_normal(n_total)) * 5.0
+    t = start_s + np.arange(n_total) / fs
+    x += 0.2 * np.cos(2 * np.pi * rpm / 60 * t)
+    samples = np.column_stack([x, 0.5 * x]).astype(np.float32)
+    for k in range(0, n_total - block + 1, block):
+        stamp = int(round(t[k] * S))
+        yield (SpeedSample(stamp, ('engine',), np.array([rpm * RAD_S_PER_RPM])),
+               VibrationBlock(stamp, fs, ('de_y', 'de_z'), samples[k:k + block]))
+
+
+def drift_comparator():
+    """Return a comparator with short delays for drift tests."""
+    cfg = ComparatorConfig(
+        spectrum=SpectrumConfig(nperseg=2048, overlap=0.5, averages=4, band_hz=(10.0, 1000.0)),
+        drift=ModelDriftConfig(tolerance_pct=5.0, on_delay_s=2.0, off_delay_s=1.0))
+    return Comparator(cfg)
+
+
+def test_model_drift_warns_naming_mode_and_error():
+    """A resonance at 53 Hz against a predicted 48 Hz raises WARN naming mode 0 and +10 %."""
+    comp = drift_comparator()
+    comp.on_prediction(sample_prediction(48.0))
+    for speed, block in resonance_blocks(53.0, 8.0, 1200.0):
+        comp.on_speed(speed)
+        comp.on_vibration(block)
+    status = next(s for s in comp.statuses() if s.source == 'model_drift')
+    assert status.level == WARN
+    assert 'mode 0 (lateral forward) predicted 48.0 Hz' in status.message
+    err = float(status.values['mode_0_error_pct'])
+    assert err == pytest.approx(100 * (53.0 / 48.0 - 1), abs=1.5)
+
+
+def test_model_drift_ok_when_the_model_matches():
+    """The same resonance predicted at 52.5 Hz stays OK; the 1x line (20 Hz) is not taken."""
+    comp = drift_comparator()
+    comp.on_prediction(sample_prediction(52.5))
+    for speed, block in resonance_blocks(53.0, 8.0, 1200.0):
+        comp.on_speed(speed)
+        comp.on_vibration(block)
+    status = next(s for s in comp.statuses() if s.source == 'model_drift')
+    assert status.level == OK and abs(float(status.values['mode_0_error_pct'])) < 2.0
+
+
+def test_bad_data_is_counted_and_never_trips_critical_speed():
+    """NaN, clipped, flat, gaps, time going backwards and NaN speed: counted, no false alarm."""
+    comp = drift_comparator()
+    comp.on_prediction(sample_prediction(48.0))  # critical at 2880 rpm +- 10 %
+    pairs = list(resonance_blocks(90.0, 6.0, 1200.0))
+    for k, (speed, block) in enumerate(pairs):
+        if k == 5:
+            block.samples = block.samples.copy()
+            block.samples[10, 0] = np.nan
+        if k == 8:
+            block.samples = np.clip(block.samples * 1e4, -490.3, 490.3)  # clipped
+        if k == 11:
+            block.samples = np.zeros_like(block.samples)  # flat-lined
+        if k == 14:
+            continue  # a gap of one block
+        comp.on_speed(speed)
+        comp.on_vibration(block)
+        if k == 16:
+            comp.on_vibration(pairs[3][1])  # time going backwards
+            comp.on_speed(SpeedSample(speed.stamp_ns + 1, ('engine',), np.array([np.nan])))
+            comp.on_speed(SpeedSample(speed.stamp_ns + 2, ('engine',),
+                                      np.array([2880 * RAD_S_PER_RPM])))  # implausible jump
+    statuses = {s.source: s for s in comp.statuses()}
+    health = statuses['sensor_health/de_y'].values
+    assert (health['nonfinite_blocks'], health['clipped_blocks'], health['flat_blocks']) == (
+        '1', '1', '1')
+    assert (health['gaps'], health['time_backwards']) == ('1', '1')
+    assert statuses['sensor_health/speed'].values['nonfinite'] == '1'
+    assert statuses['sensor_health/speed'].values['implausible'] == '1'
+    assert statuses['critical_speed'].level == OK
+    assert all(e.level != ERROR for e in comp.log if e.source == 'critical_speed')
+    assert np.isfinite(float(statuses['vibration_level/de_y'].values['velocity_rms_mm_s']))
+    comp.tick(pairs[-1][1].stamp_ns + 3 * S)
+    statuses = {s.source: s for s in comp.statuses()}
+    assert statuses['critical_speed'].level == STALE
+    assert statuses['sensor_health/de_z'].level == STALE

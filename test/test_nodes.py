@@ -1,0 +1,300 @@
+"""
+The nodes with real rclpy over DDS shared memory (random domain from conftest).
+
+In-process: latched predictions reach a late subscriber, a rejected parameter
+keeps the last good prediction, the comparator node alarms on a dwell and
+survives malformed messages. Separate process: ``rotor-monitor up`` under a
+namespace serves the latched prediction and alarms to this process.
+"""
+import os
+import subprocess
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rerun.chunk import RrdReader
+from rosgraph_msgs.msg import Clock
+from rotor_monitor import messages
+from rotor_monitor.cli import main as cli_main
+from rotor_monitor.comparator_node import ComparatorNode
+from rotor_monitor.model_node import ModelNode
+from rotor_monitor.records import ERROR, OK, SpeedSample, STALE, VibrationBlock, WARN
+from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import Float64MultiArray
+
+from test_alarms import sample_prediction
+
+pytestmark = pytest.mark.ros
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RIG = os.path.join(ROOT, 'config', 'example_rig.yaml')
+SMALL = [Parameter('config', value=RIG), Parameter('n_modes', value=4),
+         Parameter('n_speeds', value=9), Parameter('watch_period_s', value=0.2)]
+
+
+@pytest.fixture
+def ros(dds_env):
+    """Initialise rclpy on this session's private domain; yield an executor."""
+    rclpy.init()
+    executor = SingleThreadedExecutor()
+    yield executor
+    executor.shutdown()
+    for node in list(executor.get_nodes()):
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def spin_until(executor, predicate, timeout_s=10.0):
+    """Spin until ``predicate()`` is true; return it (False after the timeout)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return bool(predicate())
+
+
+class Listener:
+    """A node that records every message of some topics (latched QoS where given)."""
+
+    def __init__(self, executor, name, topics, namespace=''):
+        """Subscribe ``topics`` {name: (type, qos)}; messages go to self.got[name]."""
+        self.node = rclpy.create_node(name, namespace=namespace)
+        self.got = {t: [] for t in topics}
+        for topic, (msg_type, qos) in topics.items():
+            self.node.create_subscription(msg_type, topic, self.got[topic].append, qos)
+        executor.add_node(self.node)
+
+
+PREDICTION_TOPICS = {
+    messages.TOPIC_CRITICAL_SPEEDS: (Float64MultiArray, messages.PREDICTION_QOS),
+    messages.TOPIC_CAMPBELL: (Float64MultiArray, messages.PREDICTION_QOS),
+    messages.TOPIC_MODES: (Float64MultiArray, messages.PREDICTION_QOS),
+}
+
+
+def test_late_subscriber_gets_latched_prediction_and_rejection_keeps_it(ros, tmp_path):
+    """A subscriber started after the model node gets the prediction; bad updates are refused."""
+    rig = tmp_path / 'rig.yaml'
+    rig.write_text(open(RIG).read())
+    model = ModelNode(parameter_overrides=[Parameter('config', value=str(rig)), *SMALL[1:]])
+    ros.add_node(model)
+    first = model.prediction
+    assert first is not None and len(first.campbell.modes) == 4
+    for _ in range(10):
+        ros.spin_once(timeout_sec=0.01)
+    late = Listener(ros, 'late_dashboard', PREDICTION_TOPICS)
+    assert spin_until(ros, lambda: all(late.got[t] for t in list(PREDICTION_TOPICS)[:2]))
+    got = messages.decode_prediction(late.got[messages.TOPIC_CRITICAL_SPEEDS][-1],
+                                     late.got[messages.TOPIC_CAMPBELL][-1])
+    assert [c.as_dict() for c in got.critical_speeds] == [
+        c.as_dict() for c in first.critical_speeds]
+    # Rejected: out of range (descriptor), unreadable config (validation callback).
+    assert not model.set_parameters([Parameter('n_modes', value=0)])[0].successful
+    result = model.set_parameters([Parameter('config', value=str(tmp_path / 'missing.yaml'))])[0]
+    assert not result.successful and 'cannot read the rig config' in result.reason
+    assert model.prediction is first and model.get_parameter('config').value == str(rig)
+    status = model._prediction_status()
+    assert status.level == WARN and 'last good prediction kept' in status.message
+    # Accepted: new orders give a new latched prediction with only those order lines.
+    assert model.set_parameters([Parameter('orders', value=[1.0])])[0].successful
+    assert model.prediction is not first and model.prediction.campbell.orders == [1.0]
+    assert spin_until(ros, lambda: len(late.got[messages.TOPIC_CAMPBELL]) == 2)
+    _, = {c.order for c in model.prediction.critical_speeds}
+    # A config file edit that breaks it is rejected too; the good prediction stays.
+    good = model.prediction
+    rig.write_text('rig: broken\nshafts: []\n')
+    assert spin_until(ros, lambda: model.rejections == 2, timeout_s=5.0)
+    assert model.prediction is good and 'at least one shaft' in model.last_rejection
+    for _ in range(30):  # the same broken file version is not retried every watch period
+        ros.spin_once(timeout_sec=0.02)
+    assert model.rejections == 2
+    # Modes at the running speed follow the speed topic.
+    pub = model.create_publisher(JointState, messages.TOPIC_SPEED, messages.SPEED_QOS)
+    assert spin_until(ros, lambda: model.count_subscribers(messages.TOPIC_SPEED) > 0)
+    pub.publish(messages.encode_speed(SpeedSample(5, ('xhd',), np.array([150.0]))))
+    assert spin_until(ros, lambda: late.got[messages.TOPIC_MODES])
+    modes = messages.decode_modes(late.got[messages.TOPIC_MODES][-1])
+    assert modes.speed_rpm == pytest.approx(150.0 * 60 / (2 * np.pi))
+    np.testing.assert_allclose(modes.frequency_hz,
+                               good.campbell.frequencies_at(modes.speed_rpm))
+
+
+def test_comparator_node_alarms_on_dwell_and_survives_bad_data(ros, tmp_path):
+    """Speed held inside a critical margin -> WARN then ERROR; malformed messages only counted."""
+    rrd = str(tmp_path / 'cell.rrd')
+    node = ComparatorNode(parameter_overrides=[
+        Parameter('dwell_time_s', value=0.5), Parameter('stale_timeout_s', value=5.0),
+        Parameter('nperseg', value=1024), Parameter('rerun_save_path', value=rrd)])
+    ros.add_node(node)
+    feeder = rclpy.create_node('feeder')
+    ros.add_node(feeder)
+    pub_cs = feeder.create_publisher(Float64MultiArray, messages.TOPIC_CRITICAL_SPEEDS,
+                                     messages.PREDICTION_QOS)
+    pub_camp = feeder.create_publisher(Float64MultiArray, messages.TOPIC_CAMPBELL,
+                                       messages.PREDICTION_QOS)
+    pub_speed = feeder.create_publisher(JointState, messages.TOPIC_SPEED, messages.SPEED_QOS)
+    pub_vib = feeder.create_publisher(PointCloud2, messages.TOPIC_VIBRATION,
+                                      messages.VIBRATION_QOS)
+    alarms = Listener(ros, 'operator_screen', {
+        messages.TOPIC_ALARMS: (DiagnosticArray, messages.ALARM_QOS),
+        messages.TOPIC_OVERALL: (DiagnosticArray, messages.OVERALL_QOS),
+        messages.TOPIC_DIAGNOSTICS: (DiagnosticArray, 10)})
+    cs_msg, camp_msg = messages.encode_prediction(sample_prediction(48.0))  # 2880 rpm +- 10 %
+    pub_cs.publish(cs_msg)
+    pub_camp.publish(camp_msg)
+    assert spin_until(ros, lambda: node.comparator.prediction is not None)
+    bad = messages.encode_vibration(VibrationBlock(0, 1000.0, ('a',), np.zeros((8, 1))))
+    bad.header.frame_id = 'no_rate'
+    pub_vib.publish(bad)
+    garbage = JointState(name=['engine', 'dyno'], velocity=[1.0])
+    pub_speed.publish(garbage)
+    assert spin_until(ros, lambda: node.counters['vibration'].malformed == 1
+                      and node.counters['speed'].malformed == 1)
+
+    def critical_levels():
+        return [messages.decode_alarms(m)[1][0].level for m in alarms.got['alarms']]
+
+    rng = np.random.default_rng(0)
+    end = time.monotonic() + 1.2
+    start_ns, k = feeder.get_clock().now().nanoseconds, 0
+    while time.monotonic() < end:
+        now = feeder.get_clock().now().nanoseconds
+        omega = 2900 * 2 * np.pi / 60
+        pub_speed.publish(messages.encode_speed(SpeedSample(now, ('engine',), np.array([omega]))))
+        pub_vib.publish(messages.encode_vibration(VibrationBlock(  # contiguous 25 ms blocks
+            start_ns + k * 25_000_000, 10240.0, ('de_y',),
+            rng.standard_normal((256, 1)).astype(np.float32))))
+        k += 1
+        for _ in range(5):
+            ros.spin_once(timeout_sec=0.005)
+    assert spin_until(ros, lambda: ERROR in critical_levels())
+    levels = critical_levels()
+    assert levels.index(WARN) < levels.index(ERROR)
+    last = messages.decode_alarms(alarms.got['alarms'][-1])[1]
+    critical = last[0]
+    assert critical.source == 'critical_speed' and 'dwelling' in critical.message
+    assert critical.values['first_out'] == 'alert,danger'
+    assert node.internal_errors == 0 and node.comparator.blocks_processed > 10
+    overall = messages.decode_overall(alarms.got['vibration/overall'][-1])
+    assert overall[0].sensor == 'de_y' and overall[0].speed_rpm == pytest.approx(2900, rel=1e-6)
+    # White noise of unit variance at 10.24 kHz: RMS in 10-1000 Hz = sqrt(990 / 5120).
+    assert overall[0].acceleration_rms_m_s2 == pytest.approx(np.sqrt(990 / 5120), rel=0.15)
+    assert OK in {s.level for s in last if s.source == 'vibration_level/de_y'}
+    # Node health on /diagnostics counts the malformed vibration block.
+    assert spin_until(ros, lambda: alarms.got['/diagnostics'], timeout_s=3.0)
+    health = {s.source: s for s in messages.decode_alarms(alarms.got['/diagnostics'][-1])[1]}
+    vib = health['comparator_node: input vibration']
+    assert vib.level == WARN and vib.values['malformed'] == '1' and 'sample_rate_hz' in vib.message
+    # The dashboard (.rrd sink) got the alarm log of the same run.
+    ros.remove_node(node)
+    node.destroy_node()
+    texts = [str(row) for chunk in RrdReader(rrd).stream() if chunk.entity_path == '/alarms/log'
+             for row in chunk.to_record_batch().column('TextLog:text').to_pylist()]
+    assert any('dwelling' in t for t in texts)
+
+
+def test_comparator_node_staleness_follows_sim_time(ros):
+    """With use_sim_time the speed goes STALE by /clock, not by the wall clock."""
+    node = ComparatorNode(parameter_overrides=[Parameter('use_sim_time', value=True)])
+    ros.add_node(node)
+    feeder = rclpy.create_node('clock_feeder')
+    ros.add_node(feeder)
+    pub_clock = feeder.create_publisher(Clock, '/clock', 10)
+    pub_speed = feeder.create_publisher(JointState, messages.TOPIC_SPEED, messages.SPEED_QOS)
+    assert spin_until(ros, lambda: node.count_publishers('/clock') and
+                      node.count_publishers(messages.TOPIC_SPEED))
+
+    def clock(sec):
+        pub_clock.publish(Clock(clock=messages.ns_to_stamp(int(sec * 1e9))))
+        return spin_until(ros, lambda: node.get_clock().now().nanoseconds == int(sec * 1e9))
+
+    assert clock(100.0)
+    pub_speed.publish(messages.encode_speed(SpeedSample(int(100e9), ('engine',),
+                                                        np.array([50.0]))))
+    assert spin_until(ros, lambda: node.comparator.critical.level == OK)
+    for _ in range(30):  # 0.6 s of wall time at a frozen clock: not stale
+        ros.spin_once(timeout_sec=0.02)
+    assert node.comparator.critical.level == OK
+    assert clock(101.5)
+    assert spin_until(ros, lambda: node.comparator.critical.level == STALE, timeout_s=2.0)
+
+
+@pytest.mark.slow
+def test_rotor_monitor_up_in_another_process(ros, tmp_path):
+    """`rotor-monitor up` in a child process serves latched predictions and alarms under /cell3."""
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'rotor_monitor.cli', 'up', '--config', RIG, '--namespace',
+         '/cell3', '--duration', '30', '--params-file', str(write_params(tmp_path))],
+        cwd=ROOT, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True)
+    try:
+        late = Listener(ros, 'cell3_dashboard', {
+            **PREDICTION_TOPICS, messages.TOPIC_ALARMS: (DiagnosticArray, messages.ALARM_QOS)},
+            namespace='/cell3')
+        assert spin_until(ros, lambda: late.got['model/campbell'] and late.got['alarms'],
+                          timeout_s=25.0), 'no latched prediction/alarms from the child process'
+        camp, rig = messages.decode_campbell(late.got['model/campbell'][-1])
+        assert rig == 'example 4 hp engine dynamometer rig' and len(camp.modes) == 4
+        sources = [s.source for s in messages.decode_alarms(late.got['alarms'][-1])[1]]
+        assert sources[0] == 'critical_speed' and 'model_drift' in sources
+        # Running at a predicted critical speed: the child's comparator warns, naming it.
+        critical = messages.decode_critical_speeds(late.got['model/critical_speeds'][-1])[0]
+        pub = late.node.create_publisher(JointState, 'speed', messages.SPEED_QOS)
+        assert spin_until(ros, lambda: late.node.count_subscribers('speed') >= 2)
+
+        def warned():
+            now = late.node.get_clock().now().nanoseconds
+            pub.publish(messages.encode_speed(SpeedSample(
+                now, ('xhd',), np.array([critical.rpm * 2 * np.pi / 60]))))
+            status = messages.decode_alarms(late.got['alarms'][-1])[1][0]
+            return status.level == WARN and f'{critical.rpm:.0f} rpm' in status.message
+
+        assert spin_until(ros, warned, timeout_s=10.0)
+    finally:
+        proc.terminate()
+        out, _ = proc.communicate(timeout=20)
+    assert 'published prediction' in out, out
+
+
+def write_params(tmp_path):
+    """Write a small parameters file (both nodes) and return its path."""
+    path = tmp_path / 'params.yaml'
+    path.write_text('/**/model_node:\n  ros__parameters:\n    n_modes: 4\n    n_speeds: 9\n'
+                    '/**/comparator_node:\n  ros__parameters:\n    alarm_period_s: 0.2\n')
+    return path
+
+
+def test_shipped_parameter_files_and_launch_file(ros):
+    """config/comparator_node.yaml loads into the node; the launch file compiles."""
+    node = ComparatorNode(cli_args=['--ros-args', '--params-file',
+                                    os.path.join(ROOT, 'config', 'comparator_node.yaml')])
+    ros.add_node(node)
+    assert node.get_parameter('band_high_hz').value == 1000.0
+    assert node.comparator.config.level.alert == 4.5
+    assert node.comparator.config.spectrum.nperseg == 4096
+    # The model node reads its file too; a missing rig config is refused, the node stays up.
+    model = ModelNode(cli_args=['--ros-args', '--params-file',
+                                os.path.join(ROOT, 'config', 'model_node.yaml')],
+                      parameter_overrides=[Parameter('config', value='missing_rig.yaml')])
+    ros.add_node(model)
+    assert model.get_parameter('n_speeds').value == 41
+    assert model.get_parameter('modes_period_s').value == 0.1
+    assert model.prediction is None and model._prediction_status().level == ERROR
+    path = os.path.join(ROOT, 'launch', 'monitor.launch.py')
+    with open(path) as f:
+        compile(f.read(), path, 'exec')
+
+
+def test_rotor_monitor_up_rejects_a_bad_config_without_traceback(capsys, tmp_path):
+    """A missing rig config or params file: one error line naming it, exit status 2."""
+    assert cli_main(['up', '--config', str(tmp_path / 'nope.yaml')]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('rotor-monitor up: error: ') and 'nope.yaml' in err
+    assert 'Traceback' not in err
+    assert cli_main(['up', '--config', RIG, '--params-file', str(tmp_path / 'p.yaml')]) == 2
+    assert "--params-file '" in capsys.readouterr().err

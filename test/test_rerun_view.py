@@ -1,0 +1,113 @@
+"""The dashboard: what a comparator run logs, read back from the .rrd; the queue drops oldest."""
+import socket
+
+import numpy as np
+from rerun.chunk import RrdReader
+from rotor_monitor.comparator import Comparator, ComparatorConfig
+from rotor_monitor.dsp import SpectrumConfig
+from rotor_monitor.records import AlarmEvent, SpeedSample, VibrationBlock, WARN
+from rotor_monitor.rerun_view import RerunSinks, RerunView
+
+from test_alarms import sample_prediction
+
+S = 1_000_000_000
+
+
+def read_rrd(path):
+    """Return {entity path: [record batches]} of the first recording in an .rrd file."""
+    entities = {}
+    for chunk in RrdReader(path).stream():
+        entities.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
+    return entities
+
+
+def rows(batches, name):
+    """Return every row of one component column as a list of instances (python values)."""
+    return [row for b in batches if name in b.schema.names for row in b.column(name).to_pylist()
+            if row is not None]
+
+
+def column(batches, name):
+    """Return the instances of one scalar component column over all rows as an array."""
+    return np.array([v for row in rows(batches, name) for v in row], dtype=float)
+
+
+def test_dashboard_gets_speed_spectrum_campbell_and_alarm_log(tmp_path):
+    """A 1x sine at 1500 rpm shows as a 25 Hz spectrum line, order track, Campbell, alarm log."""
+    path = str(tmp_path / 'cell.rrd')
+    view = RerunView(RerunSinks(save_path=path), recording_id='test')
+    comp = Comparator(ComparatorConfig(spectrum=SpectrumConfig(nperseg=2048, averages=2)))
+    pred = sample_prediction(48.0)
+    view.submit(pred)
+    comp.on_prediction(pred)
+    fs, rpm = 5120.0, 1500.0
+    omega = rpm * 2 * np.pi / 60
+    t = np.arange(int(4 * fs)) / fs
+    x = np.column_stack([0.8 * np.cos(omega * t), 0.2 * np.cos(omega * t)]).astype(np.float32)
+    for k in range(0, x.shape[0], 1024):
+        stamp = int(t[k] * S)
+        speed = SpeedSample(stamp, ('engine',), np.array([omega]), np.array([omega * t[k]]))
+        view.submit(speed)
+        comp.on_speed(speed)
+        block = VibrationBlock(stamp, fs, ('de_y', 'de_z'), x[k:k + 1024])
+        view.submit(block)
+        view.submit(comp.on_vibration(block))
+    view.submit(AlarmEvent(4 * S, 'critical_speed', WARN, 'critical_pass', 'run-up through x'))
+    view.close()
+    assert view.dropped == 0 and view.logged == 2 + 3 * 20
+    assert RrdReader(path).blueprints(), 'the dashboard layout (blueprint) was not sent'
+    got = read_rrd(path)
+    np.testing.assert_allclose(column(got['/speed/engine'], 'Scalars:scalars'), rpm)
+    signal = column(got['/signal/de_y'], 'Scalars:scalars')
+    assert signal.size == 20 * len(range(0, 1024, 10)) and abs(signal.max() - 0.8) < 0.01
+    spectrum = got['/spectrum/de_y'][-1]
+    values = np.array(rows([spectrum], 'BarChart:values')[-1][0]['buffer'])
+    freqs = np.array(rows([spectrum], 'BarChart:abscissa')[-1][0]['buffer'])
+    assert abs(freqs[np.argmax(values)] - 25.0) < 2.5 and abs(values.max() - 0.8) < 0.05
+    amp_1x = column(got['/orders/de_y/1x'], 'Scalars:scalars')
+    np.testing.assert_allclose(amp_1x, 0.8 / omega * 1e3, rtol=0.01)
+    assert '/order_tracks/de_y/1x' in got and '/waterfall/speed/de_y' in got
+    strip = rows(got['/campbell/modes/0'], 'LineStrips2D:strips')[-1][0]
+    np.testing.assert_allclose(strip, [[0.0, 48.0], [6000.0, 48.0]])
+    texts = [t for row in rows(got['/alarms/log'], 'TextLog:text') for t in row]
+    assert any('run-up through x' in str(s) for s in texts)
+    critical = rows(got['/campbell/critical_speeds'], 'Points2D:positions')[-1]
+    np.testing.assert_allclose(critical, [[2880.0, 48.0]])
+
+
+def test_queue_drops_oldest_and_counts(tmp_path):
+    """With the worker not yet running, a full queue drops the oldest records and counts them."""
+    view = RerunView(RerunSinks(save_path=str(tmp_path / 'q.rrd')), queue_size=4, start=False)
+    for k in range(10):
+        view.submit(SpeedSample(k * S, ('engine',), np.array([float(k)])))
+    assert view.dropped == 6
+    view.start()
+    view.close()
+    speeds = column(read_rrd(str(tmp_path / 'q.rrd'))['/speed/engine'], 'Scalars:scalars')
+    np.testing.assert_allclose(speeds * 2 * np.pi / 60, [6.0, 7.0, 8.0, 9.0])
+
+
+def listening_addresses(port):
+    """Return the IPv4 addresses (hex, /proc/net/tcp) listening on ``port``."""
+    with open('/proc/net/tcp') as f:
+        rows = [line.split() for line in f.readlines()[1:]]
+    return {r[1].split(':')[0] for r in rows if r[3] == '0A' and int(r[1].split(':')[1], 16)
+            == port}
+
+
+def test_grpc_sink_listens_on_loopback_only(tmp_path):
+    """The gRPC sink serves on 127.0.0.1 only, next to the .rrd file, and stops on close."""
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        port = probe.getsockname()[1]
+    path = str(tmp_path / 'both.rrd')
+    view = RerunView(RerunSinks(serve_grpc=True, grpc_port=port, save_path=path))
+    try:
+        assert view.url == f'rerun+http://127.0.0.1:{port}/proxy'
+        assert listening_addresses(port) == {'0100007F'}  # 127.0.0.1, not 0.0.0.0
+        view.submit(SpeedSample(S, ('engine',), np.array([100.0])))
+    finally:
+        view.close()
+    assert listening_addresses(port) == set()
+    speeds = column(read_rrd(path)['/speed/engine'], 'Scalars:scalars')
+    np.testing.assert_allclose(speeds, 100.0 * 60 / (2 * np.pi))
