@@ -27,10 +27,11 @@ $(STAMP): setup.py setup.cfg package.xml
 test: $(STAMP)
 	$(BIN)/python -m pytest -q test
 
+# The live demo: simulator -> virtual CAN -> ingest -> model + comparator nodes, Rerun .rrd;
+# plus the example rig's Campbell diagram as a PNG.
 demo: $(STAMP)
-	$(BIN)/rotor-model critical-speeds config/example_rig.yaml
 	$(BIN)/rotor-model campbell config/example_rig.yaml --plot campbell.png
-	@echo "Campbell diagram written to campbell.png"
+	$(BIN)/rotor-monitor demo --config config/example_rig.yaml --rrd demo.rrd
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'

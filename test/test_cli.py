@@ -22,8 +22,8 @@ def test_modes_json(capsys):
     freqs = [m['frequency_hz'] for m in doc['modes']]
     assert freqs == sorted(freqs) and len(freqs) == 8
     assert doc['modes'][0]['family'] == 'rigid'
-    assert set(doc['modes'][1]) == {'index', 'frequency_hz', 'damping_ratio', 'log_dec',
-                                     'whirl', 'family'}
+    keys = {'index', 'frequency_hz', 'damping_ratio', 'log_dec', 'whirl', 'family'}
+    assert set(doc['modes'][1]) == keys
 
 
 def test_campbell_and_critical_speeds_agree(capsys, tmp_path):

@@ -60,7 +60,7 @@ def test_unknown_keys_and_materials_are_rejected():
 
 def test_bearing_target_must_be_ground_or_a_body():
     doc = _rig(bearings=[{'name': 'b', 'at': 'a@0', 'to': 'engine', 'k': {'yy': 1e6}}])
-    with pytest.raises(RotorModelError, match=r"bearings\[0\]\.to"):
+    with pytest.raises(RotorModelError, match=r'bearings\[0\]\.to'):
         load_config(doc)
 
 

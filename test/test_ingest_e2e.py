@@ -1,0 +1,204 @@
+"""
+End to end: simulator -> virtual CAN -> ingest_node -> comparator_node alarms.
+
+The example rig's 1x critical speeds come from model_node; a simulated
+run-up through some of them must raise the critical-speed proximity alarm
+for each (recognised as a run-up pass, never a dwell trip), and a run that
+stays between the margins must raise none. Frames go over the python-can
+virtual bus at 2.5x real time with their sample-clock time stamps.
+"""
+import threading
+import time
+
+import can
+from diagnostic_msgs.msg import DiagnosticArray
+import pytest
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from rotor_monitor import messages
+from rotor_monitor.alarms import separation_pct
+from rotor_monitor.can_codec import RigCodec
+from rotor_monitor.cli import main as cli_main
+from rotor_monitor.comparator_node import ComparatorNode
+from rotor_monitor.ingest_node import config_path, IngestNode
+from rotor_monitor.ingest_pump import FINISHED
+from rotor_monitor.model_node import ModelNode
+from rotor_monitor.prediction import compute_prediction
+from rotor_monitor.records import ERROR, OK, STALE, WARN
+from rotor_monitor.simulate_cmd import ingest_parameters, open_bus, send_frames
+from rotor_monitor.simulator import channel_map_for, RigSimulator, run_frames
+from sensor_msgs.msg import PointCloud2
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+RIG = config_path('example_rig.yaml')
+RATE = 2.5
+
+
+@pytest.fixture(scope='module')
+def simulator():
+    """Return the simulated example rig (+5 % stiffness), 4096 Hz accelerometers."""
+    return RigSimulator(RIG, truth_perturb=0.05, sample_rate_hz=4096.0, seed=11)
+
+
+@pytest.fixture
+def ros(dds_env):
+    """Yield a multi-threaded executor spinning in the background."""
+    rclpy.init()
+    executor = MultiThreadedExecutor(num_threads=3)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    nodes = []
+    yield executor, thread, nodes
+    executor.shutdown()
+    for node in nodes:
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def bands(prediction):
+    """
+    Return the margin band (low rpm, high rpm, critical) of every critical speed.
+
+    API 684 margins are a percentage of the running speed N (alarms.separation_pct):
+    N is inside margin m when N_c / (1 + m) <= N <= N_c / (1 - m).
+    """
+    out = []
+    for c in prediction.critical_speeds:
+        m = c.required_margin_pct / 100.0
+        low, high = c.rpm / (1.0 + m), c.rpm / (1.0 - m)
+        assert separation_pct(low, c.rpm) == pytest.approx(-100 * m)
+        assert separation_pct(high, c.rpm) == pytest.approx(100 * m)
+        out.append((low, high, c))
+    return sorted(out, key=lambda band: band[0])
+
+
+def run_through_nodes(ros, simulator, profile, channel):
+    """Run ``profile`` through model, ingest and comparator nodes; return what they said."""
+    executor, thread, nodes = ros
+    # A namespace per run (one test cell each) keeps latched alarms of other runs out.
+    model = ModelNode(namespace=channel, parameter_overrides=[
+        Parameter('config', value=RIG), Parameter('orders', value=[1.0]),
+        Parameter('n_modes', value=8)])
+    comparator = ComparatorNode(namespace=channel, parameter_overrides=[
+        Parameter('alarm_period_s', value=0.05)])
+    map_params = ingest_parameters(channel_map_for(simulator.config, 'ACCEL_FD', 4096.0))
+    ingest = IngestNode(namespace=channel, parameter_overrides=[
+        Parameter('channel', value=channel), Parameter('fd', value=True),
+        *[Parameter(k, value=v) for k, v in map_params.items()]])
+    listener = rclpy.create_node('alarm_listener', namespace=channel)
+    nodes.extend((model, comparator, ingest, listener))
+    alarms = []
+    listener.create_subscription(DiagnosticArray, messages.TOPIC_ALARMS, alarms.append,
+                                 messages.ALARM_QOS)
+    for node in (model, comparator, ingest, listener):
+        executor.add_node(node)
+    thread.start()
+    end = time.monotonic() + 20.0
+    while comparator.comparator.prediction is None and time.monotonic() < end:
+        time.sleep(0.05)
+    assert comparator.comparator.prediction is not None, 'no prediction reached the comparator'
+    run = simulator.synthesize(profile)
+    codec = RigCodec.from_file(config_path('rig.dbc'),
+                               channel_map_for(simulator.config, 'ACCEL_FD', 4096.0))
+    frames = run_frames(run, codec, 0.0, simulator.config)
+    bus = open_bus(f'virtual:{channel}')
+    try:
+        assert send_frames(bus, frames, RATE) == len(frames)
+    finally:
+        bus.shutdown()
+    time.sleep(1.0)
+    statuses = [s for msg in alarms for s in messages.decode_alarms(msg)[1]
+                if s.source == 'critical_speed']
+    return model.prediction, statuses, ingest.pump.counters, comparator.comparator
+
+
+def test_run_up_through_critical_speeds_raises_each_proximity_alarm(ros, simulator):
+    """Every 1x critical passed on the run-up is named inside its margin, then as passed."""
+    start, end = 1000.0, 3600.0
+    prediction, statuses, counters, comparator = run_through_nodes(
+        ros, simulator, f'runup:{start:g}:{end:g}:10s', 'e2e_runup')
+    passed = [c for low, high, c in bands(prediction) if start < low and high < end]
+    assert len(passed) >= 3
+    assert counters.dropped == 0 and counters.sequence_gaps == 0 and counters.blocks > 0
+    assert comparator.blocks_processed > 0
+    assert {s.level for s in statuses} >= {WARN}
+    assert ERROR not in {s.level for s in statuses}
+    text = ' '.join(s.message + ' ' + s.values.get('last_event', '') for s in statuses)
+    for critical in passed:
+        assert f'critical speed {critical.rpm:.0f} rpm' in text
+    events = {s.values.get('last_event', '') for s in statuses}
+    assert any(e.startswith('run-up through critical speed') for e in events)
+
+
+def test_run_between_the_margins_raises_no_proximity_alarm(ros, simulator):
+    """A steady-ish run in the widest gap between the margins never leaves OK."""
+    edges = bands(compute_prediction(RIG, orders=[1.0], n_modes=8))
+    gaps = [(high, low_next) for (_, high, _), (low_next, _, _) in zip(edges, edges[1:])
+            if low_next - high > 250.0 and high > 1000.0]
+    assert gaps, 'the example rig has no 250 rpm gap between its 1x margins'
+    low, high = max(gaps, key=lambda g: g[1] - g[0])
+    middle = 0.5 * (low + high)
+    prediction, statuses, counters, _ = run_through_nodes(
+        ros, simulator, f'runup:{middle - 60:.0f}:{middle + 60:.0f}:6s', 'e2e_away')
+    assert bands(prediction) == edges
+    assert counters.speed_samples > 0
+    levels = {s.level for s in statuses}
+    assert OK in levels and levels <= {OK, STALE}
+    events = {s.values.get('last_event') for s in statuses} - {'', None}
+    assert not events
+
+
+def test_demo_runs_to_the_end_and_writes_the_dashboard(dds_env, tmp_path, capsys):
+    """``rotor-monitor demo`` (short, 4x): critical speeds, live alarms, demo.rrd, exit 0."""
+    rrd = tmp_path / 'demo.rrd'
+    status = cli_main(['demo', '--profile', 'runup:800:1700:4s', '--rate', '4',
+                       '--rrd', str(rrd), '--no-viewer'])
+    out = capsys.readouterr().out
+    assert status == 0
+    assert 'Predicted critical speeds' in out and 'critical_speed at' in out
+    assert 'EVENT run-up through critical speed' in out
+    assert '0 dropped, 0 gaps' in out and rrd.stat().st_size > 0
+
+
+def test_ingest_node_replays_a_log_with_sim_time_and_reports_health(ros, simulator, tmp_path):
+    """The shipped params file + a CAN log: all blocks published, /clock follows, health OK."""
+    executor, thread, nodes = ros
+    run = simulator.synthesize('runup:1000:1200:2s')
+    codec = RigCodec.from_file(config_path('rig.dbc'),
+                               channel_map_for(simulator.config, 'ACCEL_FD', 4096.0))
+    frames = run_frames(run, codec, 1767225600.0, simulator.config)
+    path = tmp_path / 'run.log'
+    with can.Logger(str(path)) as logger:
+        for msg in frames[:500] + [can.Message(arbitration_id=0x7E0, is_extended_id=False,
+                                               data=bytes(8))] + frames[500:]:
+            logger.on_message_received(msg)
+    ingest = IngestNode(namespace='e2e_log', cli_args=[
+        '--ros-args', '--params-file', config_path('ingest_node.yaml')], parameter_overrides=[
+        Parameter('source', value='auto'), Parameter('path', value=str(path)),
+        Parameter('replay_rate', value=0.0), Parameter('publish_clock', value=True),
+        Parameter('diagnostics_period', value=0.2), Parameter('start_delay', value=1.5)])
+    listener = rclpy.create_node('log_listener', namespace='e2e_log')
+    got = {'vibration': [], 'clock': [], 'diagnostics': []}
+    listener.create_subscription(PointCloud2, messages.TOPIC_VIBRATION,
+                                 got['vibration'].append, messages.VIBRATION_QOS)
+    listener.create_subscription(Clock, '/clock', got['clock'].append, 10)
+    listener.create_subscription(DiagnosticArray, '/diagnostics', got['diagnostics'].append, 10)
+    nodes.extend((ingest, listener))
+    for node in nodes:
+        executor.add_node(node)
+    thread.start()
+    end = time.monotonic() + 20.0
+    while not (ingest.pump.done and got['diagnostics'] and
+               'finished' in got['diagnostics'][-1].status[0].message) and \
+            time.monotonic() < end:
+        time.sleep(0.05)
+    assert ingest.pump.state == FINISHED and ingest.params['block_size'] == 1024
+    samples = sum(messages.decode_vibration(m).samples.shape[0] for m in got['vibration'])
+    assert samples == (run.t_s.size // 31) * 31
+    clock = [messages.stamp_to_ns(m.clock) * 1e-9 for m in got['clock']]
+    assert clock and 1767225600.0 <= clock[0] and clock[-1] <= 1767225600.0 + 2.0
+    health = got['diagnostics'][-1].status[0]
+    values = {kv.key: kv.value for kv in health.values}
+    assert values['unknown_id'] == '1' and values['last_fault'].startswith('frame id 0x7E0')
+    assert values['frames'] == str(len(frames) + 1) and values['sequence_gaps'] == '0'
