@@ -14,9 +14,6 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rotor_monitor import messages
 from rotor_monitor.alarms import (
@@ -26,6 +23,7 @@ from rotor_monitor.diagnostics import TopicCounter, Updater
 from rotor_monitor.dsp import SpectrumConfig
 from rotor_monitor.records import AlarmStatus, OK, WARN
 from rotor_monitor.rerun_view import RerunSinks, RerunView
+from rotor_monitor.spin import spin_node
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Float64MultiArray
 
@@ -258,21 +256,7 @@ class ComparatorNode(Node):
 
 def main(args=None):
     """Run comparator_node until shut down (``ros2 run rotor_monitor comparator_node``)."""
-    rclpy.init(args=args)
-    try:
-        node = ComparatorNode()
-    except (ValueError, ParameterException) as exc:
-        print(f'comparator_node: error: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(ComparatorNode, args)
 
 
 if __name__ == '__main__':

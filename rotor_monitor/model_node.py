@@ -16,14 +16,13 @@ import time
 
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rotor_model.errors import RotorModelError
 from rotor_monitor import messages
 from rotor_monitor.diagnostics import TopicCounter, Updater
 from rotor_monitor.prediction import compute_prediction, modes_at, RPM_PER_RAD_S
 from rotor_monitor.records import AlarmStatus, ERROR, OK, WARN
+from rotor_monitor.spin import spin_node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -204,16 +203,7 @@ class ModelNode(Node):
 
 def main(args=None):
     """Run model_node until shut down (``ros2 run rotor_monitor model_node``)."""
-    rclpy.init(args=args)
-    node = ModelNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(ModelNode, args)
 
 
 if __name__ == '__main__':
