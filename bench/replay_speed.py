@@ -1,0 +1,157 @@
+"""
+Replay speed (multiple of real time) and memory against bag length.
+
+Writes two synthetic run-up bags (4 channels, 10 kHz, 100 Hz tach with
+angle; 2 and 10 minutes, 600 -> 6000 rpm through SDOF resonances at 1x and
+2x) into a temporary directory, then replays each in a fresh process
+through :func:`rotor_monitor.replay.replay` (no report, no .rrd) and prints
+
+* the replay speed as a multiple of real time (target >= 100x) and, as
+  same-run baselines, the speed of only reading the bag through BagSource
+  and of reading it into the bare Comparator core (the live node's DSP and
+  alarm logic, which the replay must run unchanged);
+* the peak RSS of each replay and the ratio 10-min / 2-min (memory
+  independent of bag length: ratio close to 1).
+
+Run: ``.venv/bin/python bench/replay_speed.py [--minutes 10] [--keep DIR]``.
+"""
+import argparse
+import json
+import math
+import os
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+
+FS = 10000.0
+CHANNELS = ('pb_y', 'pb_z', 'block_y', 'block_z')
+START_NS = 1_767_225_600 * 1_000_000_000
+BLOCK = 4096
+CONFIG = os.path.join(ROOT, 'config', 'example_rig.yaml')
+
+
+def write_bag(path, minutes, seed=0):
+    """Write a synthetic 600 -> 6000 rpm run-up bag of ``minutes`` to ``path``; return its span."""
+    from rotor_monitor.bag_writer import BagRecorder
+    from rotor_monitor.records import SpeedSample, VibrationBlock
+    duration = 60.0 * minutes
+    rng = np.random.default_rng(seed)
+    w0, w1 = 600.0 * math.pi / 30.0, 6000.0 * math.pi / 30.0
+    # (order, critical rpm, damping ratio, displacement scale m, channel gains)
+    modes = [(1.0, 2000.0, 0.03, 2e-6, (1.0, 0.5, 0.2, 0.1)),
+             (2.0, 1500.0, 0.04, 1e-6, (0.2, 0.3, 1.0, 0.8)),
+             (1.0, 4500.0, 0.05, 1e-6, (0.6, 1.0, 0.1, 0.3))]
+
+    def speed(t):
+        return w0 + (w1 - w0) * t / duration
+
+    def angle(t):
+        return w0 * t + 0.5 * (w1 - w0) * t * t / duration
+
+    with BagRecorder(path, 'mcap') as bag:
+        next_tach = 0.0
+        for start in range(0, int(duration * FS) - BLOCK + 1, BLOCK):
+            t = (start + np.arange(BLOCK)) / FS
+            while next_tach < t[-1] + 1.0 / FS:
+                bag.write(SpeedSample(START_NS + int(round(next_tach * 1e9)), ('xhd',),
+                                      np.array([speed(next_tach)]),
+                                      np.array([angle(next_tach) % (2 * math.pi)])))
+                next_tach += 0.01
+            omega, theta = speed(t), angle(t)
+            x = rng.normal(0.0, 0.05, (BLOCK, len(CHANNELS)))
+            for order, critical, zeta, scale, gains in modes:
+                r = omega * 30.0 / math.pi / critical
+                disp = scale * r ** 2 / (1.0 - r ** 2 + 2j * zeta * r)
+                acc = np.real(-(order * omega) ** 2 * disp * np.exp(1j * order * theta))
+                x += acc[:, None] * np.array(gains)[None, :]
+            bag.write(VibrationBlock(START_NS + int(round(start / FS * 1e9)), FS, CHANNELS,
+                                     x.astype(np.float32)))
+    return duration
+
+
+def child(bag, mode):
+    """Replay (or only read) ``bag`` in this process; print one JSON line with time and RSS."""
+    from rotor_monitor.sources import BagSource
+    if mode == 'comparator':
+        from rotor_monitor.comparator import Comparator
+        from rotor_monitor.prediction import compute_prediction
+        from rotor_monitor.records import SpeedSample
+        comparator = Comparator()
+        comparator.on_prediction(compute_prediction(CONFIG))
+    start = time.perf_counter()
+    span = None
+    if mode == 'read':
+        items = sum(1 for _ in BagSource(bag, rate=0.0))
+    elif mode == 'comparator':
+        items = 0
+        for item in BagSource(bag, rate=0.0):
+            items += 1
+            if isinstance(item, SpeedSample):
+                comparator.on_speed(item)
+            else:
+                comparator.on_vibration(item)
+    else:
+        from rotor_monitor.replay import replay, ReplaySettings
+        result = replay(bag, CONFIG, ReplaySettings(progress=False))
+        items = result.coverage.blocks + result.coverage.speed_samples
+        span = result.duration_s
+    wall = time.perf_counter() - start
+    print(json.dumps({'wall_s': wall, 'items': items, 'span_s': span,
+                      'maxrss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+
+
+def run_child(bag, mode):
+    """Run :func:`child` in a fresh interpreter; return its JSON result."""
+    out = subprocess.run([sys.executable, os.path.abspath(__file__), '--child', mode, bag],
+                         check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    """Write the bags, replay them, print speed and memory ratios."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--minutes', type=float, default=10.0, help='long bag length')
+    parser.add_argument('--short-minutes', type=float, default=2.0, help='short bag length')
+    parser.add_argument('--keep', default='', help='write the bags here and keep them')
+    parser.add_argument('--child', nargs=2, metavar=('MODE', 'BAG'), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        child(args.child[1], args.child[0])
+        return 0
+    workdir = args.keep or tempfile.mkdtemp(prefix='replay_speed_')
+    results = {}
+    for label, minutes in (('short', args.short_minutes), ('long', args.minutes)):
+        bag = os.path.join(workdir, f'runup_{minutes:g}min')
+        if not os.path.exists(bag):
+            t0 = time.perf_counter()
+            write_bag(bag, minutes)
+            print(f'wrote {bag} ({minutes:g} min, {len(CHANNELS)} ch, {FS:g} Hz) in '
+                  f'{time.perf_counter() - t0:.0f} s', file=sys.stderr)
+        results[label] = (minutes, run_child(bag, 'read'), run_child(bag, 'comparator'),
+                          run_child(bag, 'replay'))
+    for label, (minutes, read, core, rep) in results.items():
+        data_s = 60.0 * minutes
+        print(f'{minutes:>4g} min bag: replay {rep["wall_s"]:6.1f} s = '
+              f'{data_s / rep["wall_s"]:6.1f}x real time (target >= 100x); baselines: '
+              f'bag read only {data_s / read["wall_s"]:6.1f}x, read + comparator core only '
+              f'{data_s / core["wall_s"]:6.1f}x; replay / comparator core '
+              f'{rep["wall_s"] / core["wall_s"]:.2f}; peak RSS {rep["maxrss_mb"]:.0f} MB '
+              f'(read only {read["maxrss_mb"]:.0f} MB)')
+    short, long_ = results['short'][3], results['long'][3]
+    print(f'peak RSS ratio {args.minutes:g} min / {args.short_minutes:g} min: '
+          f'{long_["maxrss_mb"] / short["maxrss_mb"]:.2f} (1.0 = independent of bag length)')
+    if not args.keep:
+        shutil.rmtree(workdir, ignore_errors=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

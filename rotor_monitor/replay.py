@@ -1,0 +1,611 @@
+"""
+Offline replay of a recorded test against the predictions (no ROS graph).
+
+:func:`replay` reads a bag (``.db3`` / ``.mcap``, our ``speed`` /
+``vibration`` topics or raw ros2_socketcan frames decoded through the DBC)
+through the ingest's own :class:`~rotor_monitor.ingest_pump.IngestPump`,
+:class:`~rotor_monitor.sources.BagSource` and
+:class:`~rotor_monitor.block_assembler.BlockAssembler`, as fast as the
+machine allows, and feeds every record to the live node's
+:class:`~rotor_monitor.comparator.Comparator` in recording order, with the
+node's 0.1 s clock ticks at bag time, and the prediction passed through the
+``model/*`` message codecs as the node receives it: the alarm history is the
+one the live node would have raised.
+
+Beside the comparator it runs the computed order tracking
+(:mod:`rotor_monitor.order_tracking`) and keeps, in memory that does not
+grow with the bag: order tracks and order spectra binned by speed, a
+cascade of the comparator's spectra against speed, a histogram of the
+measured spectral peaks on the Campbell plane, the time spent at each speed,
+decimated speed and overall-level histories, and what was missing (stream
+gaps, speed gaps, sensor problems by channel and time, a damaged end). At the
+end the measured resonances are identified and paired with the predicted
+critical speeds (:mod:`rotor_monitor.resonance`).
+"""
+from dataclasses import dataclass, field
+import hashlib
+import math
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rotor_model.config import load_config
+from rotor_model.errors import RotorModelError
+from rotor_monitor import messages
+from rotor_monitor.block_assembler import BlockAssembler
+from rotor_monitor.can_codec import ChannelMap, RigCodec
+from rotor_monitor.comparator import Comparator, ComparatorConfig
+from rotor_monitor.ingest_node import config_path
+from rotor_monitor.ingest_pump import FAILED, IngestPump
+from rotor_monitor.order_tracking import (
+    OrderSpectrumStore, OrderTracker, OrderTrackingConfig, OrderTrackStore, SpeedBins)
+from rotor_monitor.prediction import compute_prediction, RPM_PER_RAD_S
+from rotor_monitor.records import STALE
+from rotor_monitor.resonance import compare, identify, ResonanceConfig
+from rotor_monitor.simulator import channel_map_for
+from rotor_monitor.sources import BagSource
+from tqdm import tqdm
+
+NS = 1_000_000_000
+MAX_EVENTS = 20000
+MAX_INTERVALS = 500
+HEALTH_KEYS = ('nonfinite_blocks', 'clipped_blocks', 'flat_blocks')
+
+
+@dataclass(frozen=True)
+class ReplaySettings:
+    """
+    Settings of a replay.
+
+    ``comparator`` the live node's ComparatorConfig (from its parameters);
+    ``order_tracking`` / ``resonance`` the offline analyses; ``n_modes``
+    tracked modes of the prediction; ``tick_period_s`` the comparator node's
+    timer (0.1 s); ``speed_bin_pct`` width of the order-track speed bins;
+    ``cascade_bins`` speed rows of the cascade and ``cascade_max_hz`` its top
+    frequency (0 = from the Campbell diagram); ``dbc`` / ``speed_channels``
+    / ``vibration_channels`` / ``sample_rate_hz`` decode raw CAN frames
+    (defaults: config/rig.dbc and the simulator's map for the rig);
+    ``speed_topic`` / ``vibration_topic`` our topics in the bag;
+    ``rerun_path`` write the dashboard .rrd there ('' = none);
+    ``progress`` show a tqdm bar on stderr.
+    """
+
+    comparator: ComparatorConfig = ComparatorConfig()
+    order_tracking: OrderTrackingConfig = OrderTrackingConfig()
+    resonance: ResonanceConfig = ResonanceConfig()
+    n_modes: int = 8
+    tick_period_s: float = 0.1
+    speed_bin_pct: float = 0.25
+    cascade_bins: int = 150
+    cascade_max_hz: float = 0.0
+    dbc: str = ''
+    speed_channels: tuple = ()
+    vibration_channels: tuple = ()
+    sample_rate_hz: float = 0.0
+    speed_topic: str = 'speed'
+    vibration_topic: str = 'vibration'
+    rerun_path: str = ''
+    progress: bool = True
+
+
+class DecimatedSeries:
+    """
+    A time history that keeps at most ``capacity`` rows whatever its length.
+
+    Rows (t_ns, values (n,)) are appended; when full every other row is
+    dropped and only every 2nd, 4th ... new row is kept.
+    """
+
+    def __init__(self, width, capacity=4000):
+        """Hold rows of ``width`` values (float64)."""
+        self.t = np.zeros(capacity, np.int64)
+        self.values = np.full((capacity, width), np.nan)
+        self.size = 0
+        self.stride = 1
+        self._seen = 0
+
+    def append(self, stamp_ns, values):
+        """Append one row unless the current stride skips it."""
+        self._seen += 1
+        if (self._seen - 1) % self.stride:
+            return
+        if self.size == self.t.size:
+            half = self.size // 2
+            self.t[:half] = self.t[0:self.size:2][:half]
+            self.values[:half] = self.values[0:self.size:2][:half]
+            self.size = half
+            self.stride *= 2
+        self.t[self.size] = stamp_ns
+        self.values[self.size] = values
+        self.size += 1
+
+    def rows(self):
+        """Return (t_ns (k,), values (k, width))."""
+        return self.t[:self.size].copy(), self.values[:self.size].copy()
+
+
+class Intervals:
+    """Merged time intervals (ns) with a total, capped at MAX_INTERVALS entries."""
+
+    def __init__(self, join_ns=0):
+        """Intervals closer than ``join_ns`` are merged."""
+        self.join_ns = int(join_ns)
+        self.spans = []
+        self.total_ns = 0
+        self.dropped = 0
+
+    def add(self, start_ns, end_ns):
+        """Add [start_ns, end_ns]."""
+        start_ns, end_ns = int(start_ns), int(end_ns)
+        if end_ns < start_ns:
+            return
+        if self.spans and start_ns - self.spans[-1][1] <= self.join_ns:
+            last = self.spans[-1]
+            self.total_ns += max(0, end_ns - max(last[1], start_ns))
+            last[1] = max(last[1], end_ns)
+            return
+        self.total_ns += end_ns - start_ns
+        if len(self.spans) < MAX_INTERVALS:
+            self.spans.append([start_ns, end_ns])
+        else:
+            self.dropped += 1
+
+    def overlaps(self, start_ns, end_ns):
+        """Return True if [start_ns, end_ns] touches the last few intervals."""
+        return any(a <= end_ns and start_ns <= b for a, b in self.spans[-4:])
+
+
+@dataclass
+class Cascade:
+    """
+    Spectra against speed: mean amplitude per linear speed bin.
+
+    ``edges_rpm`` (n_bins + 1,), ``freqs_hz`` (n_freq,), ``amplitude_sum``
+    (n_bins, n_freq, n_channels) of peak m/s^2, ``count`` (n_bins,);
+    ``peaks`` (n_bins, n_peak_bins) counts of measured spectral peaks on the
+    Campbell plane with ``peak_edges_hz`` (n_peak_bins + 1,).
+    """
+
+    edges_rpm: np.ndarray
+    freqs_hz: np.ndarray = None
+    amplitude_sum: np.ndarray = None
+    count: np.ndarray = None
+    peak_edges_hz: np.ndarray = None
+    peaks: np.ndarray = None
+    channels: tuple = ()
+    skipped: int = 0
+
+    def add(self, frame, rpm, channels):
+        """Add one SpectrumFrame taken at ``rpm`` (columns ``channels``)."""
+        i = int(np.searchsorted(self.edges_rpm, rpm, side='right')) - 1
+        if not 0 <= i < self.edges_rpm.size - 1:
+            return
+        if self.freqs_hz is None:
+            keep = frame.freqs_hz <= self.peak_edges_hz[-1]
+            self.freqs_hz = frame.freqs_hz[keep]
+            self.channels = tuple(channels)
+            self.amplitude_sum = np.zeros((self.edges_rpm.size - 1, self.freqs_hz.size,
+                                           len(channels)))
+            self.count = np.zeros(self.edges_rpm.size - 1, np.int64)
+        if tuple(channels) != self.channels or frame.freqs_hz.size < self.freqs_hz.size or \
+                frame.freqs_hz[1] != self.freqs_hz[1]:
+            self.skipped += 1
+            return
+        self.amplitude_sum[i] += frame.amplitude[:self.freqs_hz.size]
+        self.count[i] += 1
+
+    def add_peaks(self, rpm, freqs_hz):
+        """Count measured peak frequencies ``freqs_hz`` (k,) seen at ``rpm``."""
+        i = int(np.searchsorted(self.edges_rpm, rpm, side='right')) - 1
+        if not 0 <= i < self.edges_rpm.size - 1 or not np.size(freqs_hz):
+            return
+        j = np.searchsorted(self.peak_edges_hz, freqs_hz, side='right') - 1
+        j = j[(j >= 0) & (j < self.peak_edges_hz.size - 1)]
+        np.add.at(self.peaks[i], j, 1)
+
+
+@dataclass
+class Coverage:
+    """
+    What the bag held and what was missing.
+
+    Times in ns; ``stream_gaps`` holes in the vibration stream,
+    ``speed_gaps`` speed silent longer than the stale timeout,
+    ``sensor_problems`` channel -> {kind: Intervals} (NaN/inf, clipped,
+    flat-lined), ``channel_time_ns`` channel -> time with data,
+    ``damaged`` the source's error text when the bag ended in damage.
+    """
+
+    first_ns: int = None
+    last_ns: int = None
+    vibration_first_ns: int = None
+    vibration_last_ns: int = None
+    speed_first_ns: int = None
+    speed_last_ns: int = None
+    stream_gaps: Intervals = field(default_factory=Intervals)
+    speed_gaps: Intervals = field(default_factory=Intervals)
+    sensor_problems: dict = field(default_factory=dict)
+    channel_time_ns: dict = field(default_factory=dict)
+    damaged: str = ''
+    blocks: int = 0
+    speed_samples: int = 0
+
+
+@dataclass
+class ReplayResult:
+    """
+    Everything a replay found, for the report and summary.json.
+
+    ``prediction`` the Prediction used; ``resonances`` MeasuredResonance
+    list; ``comparisons`` CriticalSpeedComparison list; ``unpaired``
+    measured resonances no prediction explains; ``events`` AlarmEvent list;
+    ``statuses`` the final AlarmStatus list; ``store`` / ``order_map`` the
+    OrderTrackStore and OrderSpectrumStore; ``cascade``; ``speed`` and
+    ``overall`` DecimatedSeries (rpm; velocity RMS mm/s per channel);
+    ``time_at_speed_s`` (n_bins,) over ``speed_bins``; ``coverage``;
+    ``provenance`` dict; ``counters`` dict of counts; ``wall_s`` run time.
+    """
+
+    prediction: object
+    resonances: list
+    comparisons: list
+    unpaired: list
+    events: list
+    statuses: list
+    store: object
+    order_map: object
+    cascade: Cascade
+    speed: DecimatedSeries
+    overall: DecimatedSeries
+    channels: tuple
+    speed_bins: SpeedBins
+    time_at_speed_s: np.ndarray
+    coverage: Coverage
+    provenance: dict
+    counters: dict
+    measured_range_rpm: tuple
+    wall_s: float
+
+    @property
+    def duration_s(self):
+        """Return the time span (s) of the data that was read."""
+        c = self.coverage
+        return 0.0 if c.first_ns is None else (c.last_ns - c.first_ns) / NS
+
+    def time_between(self, low_rpm, high_rpm):
+        """Return the time (s) the reference speed spent in [low_rpm, high_rpm]."""
+        centres = self.speed_bins.centres_rpm
+        return float(self.time_at_speed_s[(centres >= low_rpm) & (centres <= high_rpm)].sum())
+
+
+def sha256_of(path):
+    """Return the hex sha256 of a file."""
+    digest = hashlib.sha256()
+    with open(path, 'rb') as stream:
+        for chunk in iter(lambda: stream.read(1 << 20), b''):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def bag_provenance(path):
+    """
+    Return a dict describing a bag: files (name, bytes), topics, counts, time span.
+
+    The bag's own metadata is read with rosbags; a bag too damaged for that
+    says so in ``metadata_error`` (the replay then scans it record by record).
+    """
+    path = Path(path)
+    files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else [path]
+    info = {'path': str(path), 'files': [{'name': p.name, 'bytes': p.stat().st_size}
+                                         for p in files],
+            'topics': [], 'start_ns': None, 'end_ns': None, 'message_count': None,
+            'metadata_error': ''}
+    try:
+        with AnyReader([path]) as reader:
+            info['topics'] = [{'topic': c.topic, 'type': c.msgtype, 'messages': c.msgcount}
+                              for c in reader.connections]
+            info['start_ns'], info['end_ns'] = int(reader.start_time), int(reader.end_time)
+            info['message_count'] = int(reader.message_count)
+    except (AnyReaderError, OSError, ValueError, KeyError) as err:
+        info['metadata_error'] = f'{type(err).__name__}: {err}'
+    return info
+
+
+def _codec(settings, rig):
+    """Return the RigCodec for raw CAN frames in the bag (DBC + channel map)."""
+    dbc = settings.dbc or config_path('rig.dbc')
+    if settings.speed_channels or settings.vibration_channels:
+        channel_map = ChannelMap.parse(settings.speed_channels, settings.vibration_channels,
+                                       settings.sample_rate_hz)
+    else:
+        channel_map = channel_map_for(rig, sample_rate_hz=settings.sample_rate_hz)
+    return RigCodec.from_file(dbc, channel_map), dbc
+
+
+class _Replay:
+    """The state of one replay run (see :func:`replay`)."""
+
+    def __init__(self, rig, prediction, settings):
+        self.settings = settings
+        self.prediction = prediction
+        cfg = settings.comparator
+        self.comparator = Comparator(cfg)
+        self.events = []
+        self.events_dropped = 0
+        self._collect(self.comparator.on_prediction(prediction))
+        campbell = prediction.campbell
+        orders = sorted({1.0, *(float(o) for o in campbell.orders), *cfg.orders})
+        self.orders = [o for o in orders if o <= settings.order_tracking.max_order]
+        self.tracker = OrderTracker(self.orders, settings.order_tracking, cfg.reference_shaft)
+        top_rpm = max(float(np.max(campbell.speeds_rpm)), campbell.operating_range_rpm[1])
+        self.speed_bins = SpeedBins(settings.order_tracking.min_speed_rpm, 1.5 * top_rpm,
+                                    settings.speed_bin_pct)
+        self.map_bins = SpeedBins(settings.order_tracking.min_speed_rpm, 1.5 * top_rpm, 2.0)
+        self.time_at_speed = np.zeros(self.speed_bins.count)
+        max_hz = settings.cascade_max_hz or 1.3 * max(
+            [float(np.max(m.frequency_hz)) for m in campbell.modes] +
+            [max(self.orders) * top_rpm / 60.0])
+        self.cascade = Cascade(np.linspace(0.0, 1.25 * top_rpm, settings.cascade_bins + 1),
+                               peak_edges_hz=np.linspace(0.0, max_hz, 201),
+                               peaks=np.zeros((settings.cascade_bins, 200), np.int64))
+        self.coverage = Coverage(stream_gaps=Intervals(), speed_gaps=Intervals())
+        self.store = None
+        self.order_map = None
+        self.channels = ()
+        self.speed = DecimatedSeries(1)
+        self.overall = None
+        self.next_tick_ns = None
+        self.tick_ns = int(settings.tick_period_s * NS)
+        self._health = {}
+        self._next_block_ns = None
+        self._last_speed = None
+        self._speed_range = [math.inf, -math.inf]
+        self.view = None
+        self._submitted = 0
+        self._rerun_next_ns = None
+
+    # -- helpers ----------------------------------------------------------
+    def _collect(self, out):
+        """Keep the alarm events of one comparator output."""
+        room = MAX_EVENTS - len(self.events)
+        self.events.extend(out.events[:max(room, 0)])
+        self.events_dropped += max(0, len(out.events) - max(room, 0))
+        return out
+
+    def _mark(self, stamp_ns):
+        """Keep the first/last time of any item."""
+        c = self.coverage
+        c.first_ns = stamp_ns if c.first_ns is None else min(c.first_ns, stamp_ns)
+        c.last_ns = stamp_ns if c.last_ns is None else max(c.last_ns, stamp_ns)
+
+    def on_time(self, time_ns):
+        """Run the node's clock ticks (every tick_period_s of bag time) up to ``time_ns``."""
+        if self.next_tick_ns is None:
+            self.next_tick_ns = (time_ns // self.tick_ns + 1) * self.tick_ns
+        while self.next_tick_ns <= time_ns:
+            self._collect(self.comparator.tick(self.next_tick_ns))
+            self.next_tick_ns += self.tick_ns
+
+    def on_speed(self, sample):
+        """Feed one SpeedSample to the comparator, the order tracker and the statistics."""
+        self._mark(sample.stamp_ns)
+        c = self.coverage
+        c.speed_samples += 1
+        c.speed_first_ns = sample.stamp_ns if c.speed_first_ns is None else c.speed_first_ns
+        stale_ns = self.settings.comparator.critical.stale_timeout_s * NS
+        if self._last_speed is not None and sample.stamp_ns - self._last_speed[0] > stale_ns:
+            c.speed_gaps.add(self._last_speed[0], sample.stamp_ns)
+        out = self._collect(self.comparator.on_speed(sample))
+        self._points(self.tracker.on_speed(sample))
+        names = tuple(sample.names)
+        ref = self.settings.comparator.reference_shaft
+        if names and (not ref or ref in names):
+            rpm = float(sample.velocity_rad_s[names.index(ref) if ref else 0]) * RPM_PER_RAD_S
+            if math.isfinite(rpm):
+                if self._last_speed is not None and \
+                        0 < sample.stamp_ns - self._last_speed[0] <= stale_ns:
+                    i = int(self.speed_bins.index(self._last_speed[1]))
+                    if i >= 0:
+                        self.time_at_speed[i] += (sample.stamp_ns - self._last_speed[0]) / NS
+                self._last_speed = (sample.stamp_ns, rpm)
+                self._speed_range = [min(self._speed_range[0], rpm),
+                                     max(self._speed_range[1], rpm)]
+                self.speed.append(sample.stamp_ns, [rpm])
+        c.speed_last_ns = sample.stamp_ns
+        self._rerun(sample, out)
+
+    def on_vibration(self, block):
+        """Feed one VibrationBlock to the comparator, order tracker, cascade and coverage."""
+        self._mark(block.stamp_ns)
+        c = self.coverage
+        c.blocks += 1
+        end_ns = block.stamp_ns + block.duration_ns
+        c.vibration_first_ns = block.stamp_ns if c.vibration_first_ns is None \
+            else c.vibration_first_ns
+        c.vibration_last_ns = end_ns
+        tolerance = 1.5 * NS / block.sample_rate_hz
+        if self._next_block_ns is not None and block.stamp_ns - self._next_block_ns > tolerance:
+            c.stream_gaps.add(self._next_block_ns, block.stamp_ns)
+        self._next_block_ns = end_ns
+        for name in block.channels:
+            c.channel_time_ns[name] = c.channel_time_ns.get(name, 0) + block.duration_ns
+        out = self._collect(self.comparator.on_vibration(block))
+        self._sensor_problems(block, end_ns)
+        if tuple(block.channels) != self.channels:
+            self._channels(block.channels)
+        self._points(self.tracker.on_vibration(block))
+        for frame, overall in zip(out.spectra, out.overall):
+            rpm = overall[0].speed_rpm if overall else math.nan
+            self.overall.append(frame.stamp_ns, [o.velocity_rms_mm_s for o in overall]
+                                if len(overall) == len(self.channels)
+                                else [math.nan] * len(self.channels))
+            if math.isfinite(rpm):
+                self.cascade.add(frame, rpm, out.channels)
+        for peaks in out.peaks:
+            self.cascade.add_peaks(peaks.speed_rpm, peaks.freqs_hz)
+        self._rerun(block, out)
+
+    def _channels(self, channels):
+        """Start the order stores on the first channel set (later sets map by name)."""
+        self.channels = tuple(dict.fromkeys(self.channels + tuple(channels)))
+        if self.store is None:
+            self.store = OrderTrackStore(self.orders, self.channels, self.speed_bins)
+            self.order_map = OrderSpectrumStore(self.channels, self.map_bins)
+            self.overall = DecimatedSeries(len(self.channels))
+
+    def _sensor_problems(self, block, end_ns):
+        """Turn the comparator's sensor-health counters into per-channel problem intervals."""
+        for status in self.comparator.health.statuses(block.channels):
+            name = status.source.split('/', 1)[1]
+            if name == 'speed':
+                continue
+            counts = [int(status.values.get(k, 0)) for k in HEALTH_KEYS]
+            before = self._health.get(name, [0] * len(HEALTH_KEYS))
+            for kind, now, was in zip(HEALTH_KEYS, counts, before):
+                if now > was:
+                    problems = self.coverage.sensor_problems.setdefault(name, {})
+                    problems.setdefault(kind, Intervals(join_ns=NS // 10)).add(
+                        block.stamp_ns, end_ns)
+            self._health[name] = counts
+
+    def _valid(self, point):
+        """Columns of an order point without a sensor problem during its revolutions."""
+        half_ns = int(0.5 * self.settings.order_tracking.revolutions * 60.0 /
+                      max(point.speed_rpm, 1e-9) * NS)
+        problems = self.coverage.sensor_problems
+        return np.array([not any(iv.overlaps(point.stamp_ns - half_ns, point.stamp_ns + half_ns)
+                                 for iv in problems.get(name, {}).values())
+                         for name in self.tracker.channels])
+
+    def _points(self, tracked):
+        """Add the order tracker's points and spectra to the bounded stores."""
+        if self.store is None:
+            return
+        for point in tracked.points:
+            self.store.add(point, self.tracker.channels, self._valid(point))
+        for spectrum in tracked.spectra:
+            self.order_map.add(spectrum, self.tracker.channels)
+
+    # -- Rerun ------------------------------------------------------------
+    def open_rerun(self, path):
+        """Log the dashboard to an .rrd file with the live node's RerunView."""
+        from rotor_monitor.rerun_view import RerunSinks, RerunView
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        self.view = RerunView(RerunSinks(save_path=str(path)), recording_id='replay',
+                              queue_size=512)
+        self._submit(self.prediction)
+
+    def _submit(self, record):
+        """Queue a record for the dashboard, waiting when the worker is behind (offline)."""
+        while self._submitted - self.view.logged - self.view.dropped > 256:
+            time.sleep(0.001)
+        self.view.submit(record)
+        self._submitted += 1
+
+    def _rerun(self, record, out):
+        """Feed the dashboard at most ~5 records per second of bag time (and every alarm)."""
+        if self.view is None:
+            return
+        stamp = record.stamp_ns
+        due = self._rerun_next_ns is None or stamp >= self._rerun_next_ns
+        if due:
+            self._rerun_next_ns = stamp + NS // 5
+            self._submit(record)
+        if out.events or (due and out.spectra):
+            self._submit(out)
+
+    def close_rerun(self):
+        """Flush and close the .rrd."""
+        if self.view is not None:
+            self.view.close(timeout_s=60.0)
+
+    # -- results ----------------------------------------------------------
+    def result(self, provenance, counters, wall_s):
+        """Identify resonances, pair them with the predictions, return the ReplayResult."""
+        store = self.store or OrderTrackStore(self.orders, (), self.speed_bins)
+        resonances = identify(store, self.settings.resonance)
+        campbell = self.prediction.campbell
+        measured_range = tuple(self._speed_range) if self._last_speed else (0.0, 0.0)
+        result = ReplayResult(
+            self.prediction, resonances, [], [], self.events, self.comparator.statuses(),
+            store, self.order_map, self.cascade, self.speed,
+            self.overall or DecimatedSeries(0), self.channels, self.speed_bins,
+            self.time_at_speed, self.coverage, provenance, counters, measured_range, wall_s)
+        result.comparisons, result.unpaired = compare(
+            resonances, self.prediction.critical_speeds, campbell.operating_range_rpm,
+            measured_range, self.settings.resonance, result.time_between)
+        return result
+
+
+def replay(bag, rig_config, settings=ReplaySettings()):
+    """
+    Replay ``bag`` against the prediction of ``rig_config``; return a ReplayResult.
+
+    ``bag`` a rosbag2 directory or its .db3 / .mcap file; ``rig_config`` a
+    rig YAML path (or dict / RigConfig). A damaged bag is processed up to
+    the damage (``coverage.damaged`` says where); a missing bag, or one
+    that gives no data at all, raises RotorModelError.
+    """
+    start = time.perf_counter()
+    if not Path(bag).exists():
+        raise RotorModelError(f'bag {bag}: no such file or directory')
+    rig = rig_config if hasattr(rig_config, 'analysis_orders') else load_config(rig_config)
+    prediction = compute_prediction(rig, n_modes=settings.n_modes)
+    # Through the model/* message codecs, exactly as the comparator node receives it.
+    prediction = messages.decode_prediction(*messages.encode_prediction(prediction))
+    codec, dbc = _codec(settings, rig)
+    provenance = bag_provenance(bag)
+    provenance['dbc'] = {'path': str(dbc), 'sha256': sha256_of(dbc)}
+    if isinstance(rig_config, (str, Path)):
+        provenance['config'] = {'path': str(rig_config), 'bytes': Path(rig_config).stat().st_size,
+                                'sha256': sha256_of(rig_config)}
+    provenance['rig'] = rig.rig
+    state = _Replay(rig, prediction, settings)
+    if settings.rerun_path:
+        state.open_rerun(settings.rerun_path)
+    source_box = []
+
+    def open_source():
+        source_box.append(BagSource(bag, rate=0.0, speed_topic=settings.speed_topic,
+                                    vibration_topic=settings.vibration_topic))
+        return source_box[-1]
+
+    pump = IngestPump(open_source, BlockAssembler(codec), state.on_speed, state.on_vibration,
+                      on_time=state.on_time)
+    span_ns = None
+    if provenance['start_ns'] is not None:
+        span_ns = max(provenance['end_ns'] - provenance['start_ns'], 1)
+    bar = tqdm(total=round(span_ns / NS, 1) if span_ns else None, unit='s bag',
+               file=sys.stderr, disable=not settings.progress, desc=Path(bag).name,
+               bar_format='{l_bar}{bar}| {n:.1f}/{total_fmt} s [{elapsed}<{remaining}]')
+    shown = 0.0
+    try:
+        while pump.step(timeout=0.0, batch=256):
+            if state.coverage.last_ns is not None and state.coverage.first_ns is not None:
+                origin = provenance['start_ns'] or state.coverage.first_ns
+                now = round((state.coverage.last_ns - origin) / NS, 1)
+                if now > shown:
+                    bar.update(now - shown)
+                    shown = now
+    finally:
+        bar.close()
+        state.close_rerun()
+    if state.coverage.last_ns is not None:
+        state.on_time(state.coverage.last_ns)
+    if pump.state == FAILED:
+        if state.coverage.first_ns is None:
+            raise RotorModelError(pump.error)
+        state.coverage.damaged = pump.error
+    source = source_box[-1] if source_box else None
+    counters = {'ingest': pump.counters.as_dict(),
+                'source_faults': dict(source.faults) if source else {},
+                'order_tracking': dict(state.tracker.counters),
+                'comparator_blocks': state.comparator.blocks_processed,
+                'comparator_samples': state.comparator.samples_processed,
+                'events_dropped': state.events_dropped,
+                'stale_at_end': [s.source for s in state.comparator.statuses()
+                                 if s.level == STALE],
+                'rerun_dropped': state.view.dropped if state.view else 0}
+    return state.result(provenance, counters, time.perf_counter() - start)

@@ -1,0 +1,451 @@
+"""
+Measured resonances from order tracks, paired with the predicted critical speeds (no ROS).
+
+A resonance is a peak of an order track (amplitude against speed) during a
+run-up or a coast-down. The track is turned into displacement (acceleration
+over (order * Omega)^2, the quantity of the API 684 Bode plot), so the
+half-power bandwidth of an unbalance response is nearly unbiased. For each
+peak: the critical speed N_c (parabolic peak), the half-power speeds N_1,
+N_2 where the amplitude is peak / sqrt(2), and the amplification factor
+AF = N_c / (N_2 - N_1) (API 684 half-power method); when only one side falls
+to half power (a neighbouring mode or the end of the run) AF = N_c / (2 |N_side
+- N_c|) and the method says 'one-sided'. The natural frequency is
+order * N_c / 60.
+
+Peaks seen on several sensors are merged (the clearest one kept) and the
+run-up and coast-down passes combined. :func:`compare` pairs them with the
+predicted critical speeds of the same order (Hungarian assignment on
+|ln(N_measured / N_predicted)|) and gives the model error, the predicted and
+measured AF and the API 684 separation margins of the measured criticals.
+"""
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+from rotor_model import api684
+from rotor_monitor.order_tracking import displacement_amplitude
+from scipy.optimize import linear_sum_assignment
+from scipy.signal import find_peaks
+
+PASSES = ('run-up', 'coast-down')
+
+
+@dataclass(frozen=True)
+class ResonanceConfig:
+    """
+    Peak picking on order tracks.
+
+    ``prominence_db`` a peak must stand this far above its surroundings
+    (dB of displacement); ``snr_db`` and this far above the track's median;
+    ``edge_points`` how many track points it must be from either end;
+    ``smooth_points`` moving-average length (track points) of the peak
+    search (the half-power points use the raw track); ``band_points`` track
+    points the half-power band must hold (narrower peaks are noise);
+    ``scatter_ratio`` the prominence must exceed this many times the
+    point-to-point scatter (dB) of the track around the peak (noise);
+    ``max_phase_step_deg`` largest median phase step between neighbouring
+    track points inside the half-power band (a resonance turns its phase
+    smoothly by about 90 deg over the band); ``leakage_db`` a peak this
+    far below a peak of another order at the same speed is that order's
+    leakage; ``merge_pct`` peaks of one order within this speed difference
+    are one resonance; ``search_pct`` how far a measured critical may be
+    from its predicted one to be paired; ``min_af`` smaller AF is critically damped
+    (API 684: 2.5) and not reported as a critical.
+    """
+
+    prominence_db: float = 6.0
+    snr_db: float = 6.0
+    edge_points: int = 3
+    smooth_points: int = 5
+    band_points: int = 5
+    leakage_db: float = 20.0
+    scatter_ratio: float = 4.0
+    max_phase_step_deg: float = 30.0
+    merge_pct: float = 3.0
+    search_pct: float = 20.0
+    min_af: float = api684.MIN_AF_FOR_MARGIN
+
+
+@dataclass
+class HalfPower:
+    """
+    Half-power analysis of one peak: speeds in rpm, ``af`` (-), ``method``.
+
+    ``method`` 'half-power' (both sides), 'one-sided' or 'unresolved'
+    (neither side reaches half power; ``af`` NaN).
+    """
+
+    rpm: float
+    amplitude: float
+    low_rpm: float
+    high_rpm: float
+    af: float
+    method: str
+
+
+@dataclass
+class MeasuredResonance:
+    """
+    One measured resonance (critical speed) on one order.
+
+    ``rpm`` critical speed of the reference shaft (mean of the passes),
+    ``frequency_hz`` = order * rpm / 60, ``amplification_factor`` (mean of
+    the passes' finite values, NaN if none), ``displacement_m`` peak
+    displacement amplitude (m) on ``channel`` (the sensor that shows it
+    best), ``passes`` direction -> HalfPower, ``phase_change_deg`` phase swing
+    between the half-power speeds (NaN without a phase), ``channels`` every
+    sensor that shows it.
+    """
+
+    order: float
+    rpm: float
+    frequency_hz: float
+    amplification_factor: float
+    displacement_m: float
+    channel: str
+    method: str
+    phase_change_deg: float = math.nan
+    passes: dict = field(default_factory=dict)
+    channels: list = field(default_factory=list)
+
+    def as_dict(self):
+        """Return the JSON record of summary.json."""
+        return {
+            'order': self.order, 'rpm': self.rpm, 'frequency_hz': self.frequency_hz,
+            'amplification_factor': _finite(self.amplification_factor),
+            'displacement_um': self.displacement_m * 1e6, 'channel': self.channel,
+            'method': self.method, 'phase_change_deg': _finite(self.phase_change_deg),
+            'channels': list(self.channels),
+            'passes': {d: {'rpm': p.rpm, 'low_rpm': _finite(p.low_rpm),
+                           'high_rpm': _finite(p.high_rpm), 'af': _finite(p.af),
+                           'method': p.method} for d, p in self.passes.items()},
+        }
+
+
+def _finite(value):
+    """Return ``value`` or None when it is NaN/inf (JSON has no NaN)."""
+    return float(value) if value is not None and math.isfinite(value) else None
+
+
+def _crossing(rpm, amplitude, peak, level, step):
+    """
+    Walk from ``peak`` by ``step`` until the track falls below ``level``.
+
+    Returns (speed of the crossing or NaN, speed where the walk stopped):
+    it stops at a crossing, at the end of the track, or where the track
+    rises into a neighbouring peak after falling below 0.8 of this one.
+    """
+    i = peak
+    while 0 <= i + step < rpm.size:
+        j = i + step
+        after = j + step
+        # Two points below half power: one noisy point does not end the band.
+        if amplitude[j] < level and (not 0 <= after < rpm.size or amplitude[after] < level):
+            t = (amplitude[i] - level) / (amplitude[i] - amplitude[j])
+            return rpm[i] + t * (rpm[j] - rpm[i]), rpm[j]
+        if amplitude[j] > amplitude[i] * 1.02 and amplitude[i] < amplitude[peak] * 0.8:
+            return math.nan, rpm[i]   # rising into a neighbouring peak before half power
+        i = j
+    return math.nan, rpm[i]
+
+
+def half_power(rpm, amplitude, peak):
+    """
+    Return the HalfPower of the peak at index ``peak`` of a track.
+
+    ``rpm`` (k,) increasing speeds, ``amplitude`` (k,) positive (any unit
+    proportional to displacement). The peak speed and amplitude are refined
+    by a parabola through the three points around ``peak``. A one-sided
+    estimate needs the other side to stop (track end or neighbouring peak)
+    within three half-bands of the peak; a plateau leaves it unresolved.
+    """
+    n_c, a_max = float(rpm[peak]), float(amplitude[peak])
+    if 0 < peak < rpm.size - 1:
+        x, y = rpm[peak - 1:peak + 2], amplitude[peak - 1:peak + 2]
+        c2, c1, c0 = np.polyfit(x - x[1], y, 2)
+        if c2 < 0:
+            shift = -c1 / (2 * c2)
+            if abs(shift) <= max(x[2] - x[1], x[1] - x[0]):
+                n_c, a_max = float(x[1] + shift), float(c0 - c1 * c1 / (4 * c2))
+    level = a_max / math.sqrt(2.0)
+    low, low_stop = _crossing(rpm, amplitude, peak, level, -1)
+    high, high_stop = _crossing(rpm, amplitude, peak, level, +1)
+    if math.isfinite(low) and math.isfinite(high) and high > low:
+        return HalfPower(n_c, a_max, low, high, n_c / (high - low), 'half-power')
+    side, stop = (low, high_stop) if math.isfinite(low) else (high, low_stop)
+    if math.isfinite(side) and side != n_c and abs(stop - n_c) <= 3.0 * abs(side - n_c):
+        return HalfPower(n_c, a_max, low, high, n_c / (2.0 * abs(n_c - side)), 'one-sided')
+    return HalfPower(n_c, a_max, low, high, math.nan, 'unresolved')
+
+
+def smooth(values, points):
+    """Return the centred moving average (k,) of ``values`` over ``points`` (odd) samples."""
+    points = max(1, int(points) | 1)
+    if points == 1 or values.size < points:
+        return np.asarray(values, dtype=np.float64)
+    padded = np.pad(values, points // 2, mode='edge')
+    return np.convolve(padded, np.full(points, 1.0 / points), mode='valid')
+
+
+def track_peaks(rpm, displacement, config=ResonanceConfig(), vector=None):
+    """
+    Return the HalfPower of every resonance peak of one track.
+
+    ``rpm`` (k,) increasing, ``displacement`` (k,) m peak, ``vector``
+    optional complex track (k,). Peaks are searched on the smoothed log
+    track and need ``prominence_db``, ``snr_db`` over the median, a
+    half-power band of ``band_points`` points and, with ``vector``, a phase
+    that moves smoothly through the band (random vibration leaking into an
+    order track has a random phase); AF below ``min_af`` is dropped.
+    """
+    rpm = np.asarray(rpm, dtype=np.float64)
+    amp = np.maximum(np.asarray(displacement, dtype=np.float64), np.finfo(float).tiny)
+    if rpm.size < 2 * config.edge_points + 1:
+        return []
+    raw = 20.0 * np.log10(amp)
+    level = smooth(raw, config.smooth_points)
+    idx, props = find_peaks(level, prominence=config.prominence_db)
+    floor = np.median(level)
+    found = []
+    for i, prominence in zip(idx, props['prominences']):
+        if not config.edge_points <= i < rpm.size - config.edge_points:
+            continue
+        if level[i] - floor < config.snr_db:
+            continue
+        # A coherent response is smooth point to point; a noise track scatters by ~5 dB.
+        near = slice(max(i - 2 * config.smooth_points, 0), i + 2 * config.smooth_points + 1)
+        if prominence < config.scatter_ratio * np.std(raw[near] - level[near]):
+            continue
+        peak = int(i + np.argmax(amp[max(i - 1, 0):i + 2]) - (1 if i > 0 else 0))
+        hp = half_power(rpm, amp, peak)
+        if hp.method == 'unresolved' or hp.af < config.min_af:
+            continue
+        half_band = 0.5 * hp.rpm / hp.af
+        band = np.abs(rpm - hp.rpm) <= half_band
+        if np.count_nonzero(band) < config.band_points:
+            continue
+        if vector is not None:
+            steps = np.abs(np.angle(vector[band][1:] * np.conj(vector[band][:-1])))
+            if np.degrees(np.median(steps)) > config.max_phase_step_deg:
+                continue
+        found.append(hp)
+    return found
+
+
+def _phase_change(rpm, vector, hp):
+    """Phase swing (deg) of the complex track ``vector`` between the half-power speeds."""
+    low = hp.low_rpm if math.isfinite(hp.low_rpm) else 2 * hp.rpm - hp.high_rpm
+    high = hp.high_rpm if math.isfinite(hp.high_rpm) else 2 * hp.rpm - hp.low_rpm
+    inside = (rpm >= low) & (rpm <= high)
+    if inside.sum() < 2:
+        return math.nan
+    phase = np.unwrap(np.angle(vector[inside]))
+    return float(np.degrees(abs(phase[-1] - phase[0])))
+
+
+def identify(store, config=ResonanceConfig(), orders=None, channels=None):
+    """
+    Return the MeasuredResonance list (sorted by rpm) of an OrderTrackStore.
+
+    Every order and channel of the store (or the given ``orders`` /
+    ``channels``) is searched in the run-up and in the coast-down passes.
+    """
+    orders = store.orders if orders is None else orders
+    channels = store.channels if channels is None else channels
+    candidates = []
+    for order in orders:
+        for direction in PASSES:
+            for channel in channels:
+                rpm, amplitude, vector = store.track(order, channel, (direction,))
+                if not rpm.size:
+                    continue
+                disp = displacement_amplitude(rpm, order, amplitude)
+                floor = float(np.median(disp))
+                for hp in track_peaks(rpm, disp, config, vector):
+                    phase = _phase_change(rpm, vector, hp) \
+                        if store.phase_references == {'tach'} else math.nan
+                    acceleration = float(np.interp(hp.rpm, rpm, amplitude))
+                    candidates.append((float(order), direction, channel, hp, hp.amplitude / floor,
+                                       phase, acceleration))
+    kept = [c for c in candidates if not _is_leakage(c, candidates, config)]
+    found = []
+    for order in orders:
+        found.extend(_merge(float(order), [c[1:6] for c in kept if c[0] == float(order)],
+                            config.merge_pct))
+    found.sort(key=lambda r: r.rpm)
+    return found
+
+
+def _is_leakage(candidate, candidates, config):
+    """Return True when a much stronger peak of another order sits at the same speed."""
+    order, direction, channel, hp = candidate[:4]
+    for other in candidates:
+        if other[0] == order or other[1] != direction or other[2] != channel:
+            continue
+        if abs(other[3].rpm / hp.rpm - 1.0) * 100.0 <= config.merge_pct and \
+                20.0 * math.log10(other[6] / max(candidate[6], 1e-300)) >= config.leakage_db:
+            return True
+    return False
+
+
+def _merge(order, candidates, merge_pct):
+    """Group one order's peaks (direction, channel, HalfPower, snr, phase) into resonances."""
+    candidates = sorted(candidates, key=lambda c: -c[3])
+    groups = []
+    for cand in candidates:
+        for group in groups:
+            if abs(cand[2].rpm / group[0][2].rpm - 1.0) * 100.0 <= merge_pct:
+                group.append(cand)
+                break
+        else:
+            groups.append([cand])
+    out = []
+    for group in groups:
+        best = {}
+        for direction, channel, hp, snr, phase in group:
+            best.setdefault(direction, (channel, hp, snr, phase))
+        passes = {d: v[1] for d, v in best.items()}
+        rpm = float(np.mean([hp.rpm for hp in passes.values()]))
+        afs = [hp.af for hp in passes.values() if math.isfinite(hp.af)]
+        methods = {hp.method for hp in passes.values()}
+        channel, hp, _, phase = group[0][1], group[0][2], group[0][3], group[0][4]
+        out.append(MeasuredResonance(
+            order=order, rpm=rpm, frequency_hz=order * rpm / 60.0,
+            amplification_factor=float(np.mean(afs)) if afs else math.nan,
+            displacement_m=hp.amplitude, channel=channel,
+            method='half-power' if methods == {'half-power'} else 'one-sided',
+            phase_change_deg=phase, passes=passes,
+            channels=sorted({c[1] for c in group})))
+    return out
+
+
+@dataclass
+class CriticalSpeedComparison:
+    """
+    One predicted critical speed against its measured resonance.
+
+    ``status`` 'matched', 'not reached' (outside the measured speed range)
+    or 'not observed'; ``error_pct`` model error 100 (predicted - measured)
+    / measured; margins (API 684) of the measured critical against the
+    operating range, the required one from the measured AF;
+    ``time_within_margin_s`` how long the run stayed inside that margin.
+    """
+
+    predicted: object
+    measured: object
+    status: str
+    error_pct: float = math.nan
+    required_margin_pct: float = math.nan
+    actual_margin_pct: float = math.nan
+    time_within_margin_s: float = math.nan
+
+    @property
+    def margin_ok(self):
+        """Return True when the measured critical keeps its API 684 separation margin."""
+        return bool(self.actual_margin_pct >= self.required_margin_pct) \
+            if math.isfinite(self.actual_margin_pct) else None
+
+    def as_dict(self):
+        """Return the JSON record of summary.json."""
+        p, m = self.predicted, self.measured
+        return {
+            'status': self.status, 'order': p.order, 'mode_index': p.mode_index,
+            'family': p.family, 'whirl': p.whirl,
+            'predicted_rpm': p.rpm, 'predicted_frequency_hz': p.frequency_hz,
+            'predicted_af': _finite(p.amplification_factor),
+            'measured_rpm': m.rpm if m else None,
+            'measured_frequency_hz': m.frequency_hz if m else None,
+            'measured_af': _finite(m.amplification_factor) if m else None,
+            'error_pct': _finite(self.error_pct),
+            'required_margin_pct': _finite(self.required_margin_pct),
+            'actual_margin_pct': _finite(self.actual_margin_pct),
+            'margin_ok': self.margin_ok,
+            'time_within_margin_s': _finite(self.time_within_margin_s),
+        }
+
+
+def compare(measured, critical_speeds, operating_range_rpm, measured_range_rpm,
+            config=ResonanceConfig(), time_at_speed=None):
+    """
+    Pair measured resonances with predicted critical speeds of the same order.
+
+    ``measured`` MeasuredResonance list; ``critical_speeds`` list of
+    rotor_model.results.CriticalSpeed; ``operating_range_rpm`` (min, max);
+    ``measured_range_rpm`` (low, high) speeds the run covered;
+    ``time_at_speed`` optional callable(low_rpm, high_rpm) -> seconds the run
+    spent in that band. Returns (CriticalSpeedComparison list in predicted
+    order, unpaired MeasuredResonance list).
+    """
+    op_min, op_max = operating_range_rpm
+    limit = math.log1p(config.search_pct / 100.0)
+    pairs = {}
+    for order in sorted({c.order for c in critical_speeds} | {m.order for m in measured}):
+        pred = [i for i, c in enumerate(critical_speeds) if math.isclose(c.order, order)]
+        meas = [j for j, m in enumerate(measured) if math.isclose(m.order, order)]
+        if not pred or not meas:
+            continue
+        cost = np.abs(np.log(np.array([[measured[j].rpm / critical_speeds[i].rpm
+                                        for j in meas] for i in pred])))
+        rows, cols = linear_sum_assignment(np.where(cost <= limit, cost, 1e6))
+        for r, c in zip(rows, cols):
+            if cost[r, c] <= limit:
+                pairs[pred[r]] = meas[c]
+    rows = []
+    low, high = measured_range_rpm
+    for i, crit in enumerate(critical_speeds):
+        if i not in pairs:
+            reached = low <= crit.rpm <= high
+            rows.append(CriticalSpeedComparison(crit, None,
+                                                'not observed' if reached else 'not reached'))
+            continue
+        m = measured[pairs[i]]
+        af = m.amplification_factor if math.isfinite(m.amplification_factor) \
+            else crit.amplification_factor
+        required = api684.required_margin_pct(af, m.rpm, op_min, op_max)
+        dwell = math.nan
+        if time_at_speed is not None:
+            dwell = time_at_speed(m.rpm * (1 - required / 100.0), m.rpm * (1 + required / 100.0))
+        rows.append(CriticalSpeedComparison(
+            crit, m, 'matched', 100.0 * (crit.rpm - m.rpm) / m.rpm, required,
+            api684.actual_margin_pct(m.rpm, op_min, op_max), dwell))
+    used = set(pairs.values())
+    return rows, [m for j, m in enumerate(measured) if j not in used]
+
+
+def calibration_document(measured, comparisons=(), rig='', source=''):
+    """
+    Return the measured-frequencies document ``rotor-model calibrate --measured`` reads.
+
+    ``{speed_rpm, measured: [{frequency_hz, family?, orders, rpm,
+    amplification_factor}]}``; ``family`` is that of the predicted critical
+    a resonance was paired with (``comparisons``, CriticalSpeedComparison
+    list); ``speed_rpm`` the median measured critical speed (the calibration
+    solves the model there). One entry per distinct natural frequency: the
+    same mode crossed by two orders (within 2 %) is averaged.
+    """
+    family = {id(c.measured): c.predicted.family for c in comparisons
+              if c.measured is not None and c.predicted.family != 'rigid'}
+    groups = []
+    for m in sorted(measured, key=lambda r: r.frequency_hz):
+        if groups and abs(m.frequency_hz / groups[-1][0].frequency_hz - 1.0) < 0.02:
+            groups[-1].append(m)
+        else:
+            groups.append([m])
+    entries = []
+    for group in groups:
+        afs = [m.amplification_factor for m in group if math.isfinite(m.amplification_factor)]
+        entry = {'frequency_hz': float(np.mean([m.frequency_hz for m in group])),
+                 'orders': [float(m.order) for m in group],
+                 'rpm': [float(m.rpm) for m in group],
+                 'amplification_factor': float(np.mean(afs)) if afs else None}
+        families = [family[id(m)] for m in group if family.get(id(m))]
+        if families:
+            entry['family'] = max(set(families), key=families.count)
+        entries.append(entry)
+    speed = float(np.median([m.rpm for m in measured])) if measured else 0.0
+    doc = {'speed_rpm': speed, 'measured': entries}
+    if rig:
+        doc['rig'] = rig
+    if source:
+        doc['source'] = source
+    return doc
