@@ -33,7 +33,6 @@ setup(
         'pyuff>=2.4',
         'tqdm>=4.66',
         'threadpoolctl>=3',
-        'threadpoolctl>=3.1',
     ],
     extras_require={
         'ros': [

@@ -1,0 +1,129 @@
+"""``rotor-model ujoint-stability CONFIG --misalignment 0:10:21 --speeds ...``: Floquet chart."""
+import sys
+
+import numpy as np
+from rotor_model.commands import format_table, load_model, parse_range, print_json, \
+    RPM_PER_RAD_S
+from rotor_model.errors import RotorModelError
+from rotor_model.ujoint_dynamics import modal_basis, resonance_candidates, stability_map
+from tqdm import tqdm
+
+
+def register(sub):
+    """Add the ``ujoint-stability`` subcommand."""
+    p = sub.add_parser('ujoint-stability',
+                       help='parametric (Floquet) stability over speed x U-joint misalignment')
+    p.add_argument('config', help='rig YAML file')
+    p.add_argument('--misalignment', default='0:10:21', metavar='MIN:MAX:COUNT',
+                   help='joint angle in deg given to every U-joint (default 0:10:21)')
+    p.add_argument('--speeds', metavar='MIN:MAX:COUNT',
+                   help='reference speeds in rpm (default 10 %% to 125 %% of max operating)')
+    p.add_argument('--harmonics', type=int, default=3,
+                   help='coefficient orders 2, 4, ..., 2N kept (default 3)')
+    p.add_argument('--modes', type=int, default=30, help='modal basis size (default 30)')
+    p.add_argument('--reference', metavar='SHAFT',
+                   help='shaft turning at constant speed (default: the first shaft)')
+    p.add_argument('--json', action='store_true', help='print one JSON document')
+    p.add_argument('--plot', metavar='FILE.png', help='write the stability chart')
+    p.set_defaults(func=run)
+
+
+def _speeds_rpm(model, text):
+    if text:
+        low, high, count = parse_range(text, '--speeds')
+        if low <= 0:
+            raise RotorModelError(f'--speeds {text}: Floquet needs speeds above 0 rpm')
+        return np.linspace(low, high, count)
+    op = model.config.operating_range
+    top = op.max * RPM_PER_RAD_S if op else 6000.0
+    return np.linspace(0.1 * top, 1.25 * top, 47)
+
+
+def compute(args):
+    """Build the stability map the arguments ask for; returns (model, basis, map)."""
+    model = load_model(args.config)
+    low, high, count = parse_range(args.misalignment, '--misalignment')
+    if low < 0 or high >= 60:
+        raise RotorModelError(f'--misalignment {args.misalignment}: angles must lie in '
+                              '0 to 60 deg')
+    if args.harmonics < 1:
+        raise RotorModelError(f'--harmonics {args.harmonics}: must be >= 1')
+    rpm = _speeds_rpm(model, args.speeds)
+    basis = modal_basis(model, max(1, args.modes))
+    bar = tqdm(total=count * rpm.size, desc='floquet', file=sys.stderr, leave=False,
+               disable=None)
+
+    def progress(done, total):
+        bar.update(done - bar.n)
+    try:
+        chart = stability_map(model, np.radians(np.linspace(low, high, count)),
+                              rpm / RPM_PER_RAD_S, basis, args.harmonics, args.reference,
+                              progress)
+    finally:
+        bar.close()
+    return model, basis, chart
+
+
+def stability_document(model, basis, chart):
+    """Return the JSON document: grid, spectral radius, growth rate, unstable ranges."""
+    ranges = []
+    for beta, row in zip(chart.misalignment_deg, chart.ranges):
+        for low, high in row:
+            ranges.append({'misalignment_deg': float(beta), 'rpm_low': low, 'rpm_high': high,
+                           'candidates': resonance_candidates(basis, 0.5 * (low + high))})
+    return {'rig': model.config.rig, 'speeds_rpm': chart.speeds_rpm,
+            'misalignment_deg': chart.misalignment_deg,
+            'spectral_radius': chart.spectral_radius, 'growth_rate': chart.growth_rate,
+            'unstable_ranges': ranges}
+
+
+def plot_stability(chart, path, title=''):
+    """Growth-rate map over speed × misalignment with the unstable region outlined."""
+    from rotor_model.plots import plt, save_figure
+    fig, ax = plt.subplots(figsize=(9, 5.5), dpi=110)
+    mesh = ax.pcolormesh(chart.speeds_rpm, chart.misalignment_deg, chart.growth_rate,
+                         shading='nearest', cmap='coolwarm',
+                         vmin=-np.abs(chart.growth_rate).max(),
+                         vmax=np.abs(chart.growth_rate).max())
+    fig.colorbar(mesh, ax=ax, label='largest Floquet exponent Re μ (1/s)')
+    if chart.unstable.any() and chart.misalignment_deg.size > 1:
+        ax.contour(chart.speeds_rpm, chart.misalignment_deg, chart.unstable.astype(float),
+                   levels=[0.5], colors='black', linewidths=1.2)
+    ax.set_xlabel('reference speed (rpm)')
+    ax.set_ylabel('U-joint misalignment (deg)')
+    ax.set_title(f'{title}\nparametric stability (black line: unstable boundary)',
+                 fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
+def run(args):
+    """Compute, print and plot the parametric stability chart."""
+    model, basis, chart = compute(args)
+    if args.plot:
+        plot_stability(chart, args.plot, model.config.rig)
+    document = stability_document(model, basis, chart)
+    if args.json:
+        print_json(document)
+        return 0
+    print(f'{model.config.rig}: Floquet stability, {chart.speeds_rpm.size} speeds '
+          f'{chart.speeds_rpm[0]:.0f}-{chart.speeds_rpm[-1]:.0f} rpm x '
+          f'{chart.misalignment_deg.size} angles {chart.misalignment_deg[0]:g}-'
+          f'{chart.misalignment_deg[-1]:g} deg, {basis.omega.size} modes')
+    if not document['unstable_ranges']:
+        print('no parametric instability on the grid (largest |ρ| '
+              f'{chart.spectral_radius.max():.6f})')
+    else:
+        rows = []
+        for r in document['unstable_ranges']:
+            best = r['candidates'][0]
+            i, j = best['modes']
+            rows.append([f'{r["misalignment_deg"]:.2f}', f'{r["rpm_low"]:.0f}',
+                         f'{r["rpm_high"]:.0f}',
+                         f'{best["order"]:g}X k={best["k"]} modes {i},{j} at '
+                         f'{best["speed_rpm"]:.0f} rpm'])
+        print(format_table(['angle deg', 'from rpm', 'to rpm', 'nearest resonance '
+                            '(order·Ω = (ω_i + ω_j)/k)'], rows))
+    if args.plot:
+        print(f'stability chart written to {args.plot}')
+    return 0
