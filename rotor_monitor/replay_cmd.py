@@ -82,7 +82,7 @@ def register(subparsers):
     p.add_argument('--speed-topic', default='speed', help="speed topic name (default 'speed')")
     p.add_argument('--vibration-topic', default='vibration',
                    help="vibration topic name (default 'vibration')")
-    p.add_argument('--n-modes', type=int, default=8, help='tracked modes of the prediction')
+    p.add_argument('--n-modes', type=int, default=16, help='tracked modes of the prediction')
     p.add_argument('--no-rerun', action='store_true', help='do not write replay.rrd')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     p.set_defaults(func=run)

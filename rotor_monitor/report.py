@@ -200,10 +200,17 @@ def _campbell_overlay(ax, result, rpm_max):
                marker='*', s=80, color='red', label='measured critical')
 
 
+def _rpm_max(result):
+    """Speed axis limit (rpm): the run's top speed + 15 %, within the cascade grid."""
+    top = float(result.cascade.edges_rpm[-1])
+    measured = result.measured_range_rpm[1]
+    return min(top, 1.15 * measured) if measured > 0 else top
+
+
 def campbell_figure(result):
     """Return the measured-vs-predicted Campbell diagram (PNG base64)."""
     cas = result.cascade
-    rpm_max = float(cas.edges_rpm[-1])
+    rpm_max = _rpm_max(result)
     fig, ax = plt.subplots(figsize=(9, 6))
     ax.set_facecolor('#263238')
     if cas.peaks is not None and cas.peaks.any():
@@ -235,7 +242,7 @@ def cascade_figure(result):
     keep = cas.count > 0
     mean = np.full(cas.amplitude_sum.shape, np.nan)
     mean[keep] = cas.amplitude_sum[keep] / cas.count[keep][:, None, None]
-    rpm_max = float(cas.edges_rpm[-1])
+    rpm_max = _rpm_max(result)
     for k, name in enumerate(cas.channels):
         ax = axes[k // cols][k % cols]
         db = 20 * np.log10(np.maximum(mean[:, :, k], 1e-6))
@@ -267,7 +274,9 @@ def speed_alarm_figure(result):
     for c in result.prediction.critical_speeds:
         if lo * 0.8 <= c.rpm <= hi * 1.2:
             margin = c.required_margin_pct / 100.0
-            ax.axhspan(c.rpm * (1 - margin), c.rpm * (1 + margin), color='orange', alpha=0.06)
+            # the band the comparator alarms in: N_c/(1+m) <= N <= N_c/(1-m) (alarms.py)
+            ax.axhspan(c.rpm / (1 + margin), c.rpm / max(1 - margin, 1e-3), color='orange',
+                       alpha=0.06)
             ax.axhline(c.rpm, color='orange', lw=0.5)
     for m in result.resonances:
         ax.axhline(m.rpm, color='red', lw=0.8, ls='--')
@@ -278,8 +287,9 @@ def speed_alarm_figure(result):
     for row, source in enumerate(sources):
         level_events = [e for e in result.events if e.source == source and e.kind == 'level']
         for k, e in enumerate(level_events):
-            start = _seconds(result, e.stamp_ns)
-            stop = _seconds(result, level_events[k + 1].stamp_ns) \
+            # initial states carry the stamp they were created with (before the data)
+            start = max(0.0, _seconds(result, e.stamp_ns))
+            stop = max(0.0, _seconds(result, level_events[k + 1].stamp_ns)) \
                 if k + 1 < len(level_events) else end
             ax2.broken_barh([(start, max(stop - start, end * 1e-3))], (row - 0.4, 0.8),
                             color=LEVEL_COLOURS[e.level])
