@@ -11,7 +11,9 @@
     band_low_hz: 10.0
     band_high_hz: 1000.0
     # Critical-speed proximity (API 684 margins from the prediction).
-    dwell_time_s: 10.0           # inside a margin longer than this -> ERROR
+    dwell_time_s: 10.0           # quasi-steady inside a margin longer than this (in all) -> ERROR
+    steady_rate_rpm_s: 20.0      # |dN/dt| below this (over ~1 s) is quasi-steady; faster = a pass
+    max_inside_time_s: 60.0      # inside a margin longer than this -> ERROR whatever the rate
     critical_hysteresis_pct: 1.0 # leave the margin by this much (% of the critical) to clear
     critical_off_delay_s: 0.5
     default_margin_pct: 15.0     # when the prediction has no required margin

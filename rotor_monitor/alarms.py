@@ -9,9 +9,12 @@ ERROR).
 * :class:`AlertDangerAlarm` - two setpoints, hysteresis, on/off delays.
 * :class:`CriticalSpeedMonitor` - running speed against each predicted
   critical speed and its API 684 required separation margin (a percentage
-  of the running speed, :func:`separation_pct`): WARN inside the margin,
-  ERROR after dwelling inside longer than ``dwell_time_s``; a pass (entry
-  on one side, exit on the other) is reported as an event.
+  of the running speed, :func:`separation_pct`): WARN inside the margin;
+  ERROR when the machine dwells there: more than ``dwell_time_s`` inside
+  while quasi-steady (speed rate below ``steady_rate_rpm_s``, robust
+  estimate over 1 s, :class:`SpeedRate`), or inside longer than
+  ``max_inside_time_s`` at any rate. A pass (entry on one side, exit on the
+  other) is reported as an event, a sweep through a wide margin is no trip.
 * :class:`VibrationLevelMonitor` - RMS velocity per sensor against ISO
   20816-3 zone boundaries (default group 2, flexible support: zone B/C
   4.5 mm/s alert, C/D 7.1 mm/s danger), setpoints multiplied while the
@@ -22,9 +25,11 @@ ERROR).
   blocks, sample gaps and time going backwards; counted, never raised.
 * :class:`FirstOut` - which source alarmed first since all were OK.
 """
+import bisect
 from collections import deque
 from dataclasses import dataclass
 import math
+import statistics
 
 import numpy as np
 from rotor_monitor.records import AlarmEvent, AlarmStatus, ERROR, LEVEL_NAMES, OK, STALE, WARN
@@ -135,9 +140,14 @@ class CriticalSpeedConfig:
     """
     Critical-speed proximity settings.
 
-    ``dwell_time_s`` time inside a margin before ERROR; ``hysteresis_pct``
-    (percent, like the margin, see :func:`separation_pct`) the speed must
-    leave the margin by to exit; ``off_delay_s`` time outside before the WARN clears;
+    ``dwell_time_s`` quasi-steady time accumulated inside a margin before
+    ERROR; ``steady_rate_rpm_s`` below this speed rate (rpm/s, see
+    :class:`SpeedRate`) the machine counts as quasi-steady, faster it is
+    sweeping through (a run-up or coast-down pass, WARN only);
+    ``max_inside_time_s`` time inside a margin before ERROR whatever the
+    rate; ``hysteresis_pct`` (percent, like the margin, see
+    :func:`separation_pct`) the speed must leave the margin by to exit;
+    ``off_delay_s`` time outside before the WARN clears;
     ``default_margin_pct`` used when a prediction carries no API 684 margin;
     ``max_acceleration_rpm_s`` faster speed changes are implausible
     (counted, ignored); ``stale_timeout_s`` no speed for longer -> STALE.
@@ -149,6 +159,79 @@ class CriticalSpeedConfig:
     default_margin_pct: float = 15.0
     max_acceleration_rpm_s: float = 10000.0
     stale_timeout_s: float = 1.0
+    steady_rate_rpm_s: float = 20.0
+    max_inside_time_s: float = 60.0
+
+    def __post_init__(self):
+        """Reject settings the dwell logic cannot use, naming the field."""
+        if not self.steady_rate_rpm_s >= 0.0:
+            raise ValueError(f'steady_rate_rpm_s={self.steady_rate_rpm_s}, must be >= 0 rpm/s')
+        if not self.max_inside_time_s > 0.0:
+            raise ValueError(f'max_inside_time_s={self.max_inside_time_s}, must be > 0 s')
+        if not self.dwell_time_s >= 0.0:
+            raise ValueError(f'dwell_time_s={self.dwell_time_s}, must be >= 0 s')
+
+
+class SpeedRate:
+    """
+    Robust rate of change of the speed (rpm/s) over the last ``window_s``.
+
+    The rate is the median of the slopes between speed samples half the
+    kept samples apart (a Theil-Sen style estimate over about 0.5 s of a
+    1 s window): tach quantisation noise and a single bad sample do not move
+    it (a speed sampled slower than once per window uses its last two
+    samples). It is re-estimated when a sample comes ``update_s`` or more of
+    message time after the last estimate (so the value depends on the
+    samples only, never on who reads it). NaN before two samples.
+    """
+
+    def __init__(self, window_s=1.0, update_s=0.1, capacity=4096):
+        """Keep the samples of the last ``window_s`` (at most ``capacity``)."""
+        self.window_ns = int(window_s * NS)
+        self.update_ns = int(update_s * NS)
+        self._t = np.zeros(capacity, np.int64)
+        self._rpm = np.zeros(capacity)
+        self._size = 0
+        self._rate = math.nan
+        self._estimated_ns = None
+
+    def reset(self):
+        """Forget every sample (after stale speed)."""
+        self._size = 0
+        self._rate = math.nan
+        self._estimated_ns = None
+
+    def append(self, stamp_ns, rpm):
+        """Add one speed sample (stamps increasing); re-estimate the rate when due."""
+        if self._size == self._t.size:
+            keep = min(self._size // 2, self._size - int(np.searchsorted(
+                self._t[:self._size], stamp_ns - self.window_ns)))
+            self._t[:keep] = self._t[self._size - keep:self._size]
+            self._rpm[:keep] = self._rpm[self._size - keep:self._size]
+            self._size = keep
+        self._t[self._size] = stamp_ns
+        self._rpm[self._size] = rpm
+        self._size += 1
+        if self._estimated_ns is not None and stamp_ns - self._estimated_ns < self.update_ns:
+            return
+        first = int(np.searchsorted(self._t[:self._size], stamp_ns - self.window_ns))
+        # A speed slower than one sample per window: the last two samples.
+        first = max(min(first, self._size - 2), 0)
+        t, rpm = self._t[first:self._size], self._rpm[first:self._size]
+        half = t.size // 2
+        if half:
+            slopes = (rpm[half:] - rpm[:t.size - half]) / (t[half:] - t[:t.size - half])
+            # np.sort beats np.median's overhead on these ~50 values.
+            slopes.sort()
+            mid = slopes.size // 2
+            median = slopes[mid] if slopes.size % 2 else 0.5 * (slopes[mid - 1] + slopes[mid])
+            self._rate = float(median) * NS
+            self._estimated_ns = stamp_ns
+
+    @property
+    def rpm_s(self):
+        """Speed rate (rpm/s) estimated at the latest due sample; NaN before two samples."""
+        return self._rate
 
 
 class _CriticalBand:
@@ -161,7 +244,12 @@ class _CriticalBand:
         self.entry_side = 0
         self.entry_rpm = math.nan
         self.outside_since_ns = None
+        self.steady_ns = 0
         self.tripped = False
+
+    def clear(self):
+        """Forget the stay inside the margin."""
+        self.entry_ns, self.tripped, self.outside_since_ns, self.steady_ns = None, False, None, 0
 
     def label(self):
         """Return the operator name of this critical speed."""
@@ -176,6 +264,11 @@ class CriticalSpeedMonitor:
 
     Feed :meth:`update` with (stamp_ns, rpm); it returns the AlarmEvent list
     of that step. :meth:`status` gives the 'critical_speed' AlarmStatus.
+    Inside a margin the level is WARN; it becomes ERROR (a dwell) when the
+    quasi-steady time inside (speed rate below ``steady_rate_rpm_s``)
+    exceeds ``dwell_time_s``, or the whole time inside exceeds
+    ``max_inside_time_s``. Only the bands near the speed are stepped (the
+    others cannot change state), so many critical speeds cost little.
     """
 
     SOURCE = 'critical_speed'
@@ -184,9 +277,15 @@ class CriticalSpeedMonitor:
         """Start with no critical speeds and no speed (STALE)."""
         self.config = config
         self._bands = []
+        self._inside = set()
+        self._tripped = set()
+        self._order = []
+        self._sorted_rpm = []
+        self._reach = 0.0
         self._last_ns = None
         self._last_rpm = math.nan
         self._stale = True
+        self.rate = SpeedRate()
         self.implausible = 0
         self.last_event = ''
 
@@ -195,20 +294,26 @@ class CriticalSpeedMonitor:
         default = self.config.default_margin_pct
         self._bands = [_CriticalBand(c, c.required_margin_pct if c.required_margin_pct > 0
                                      else default) for c in critical_speeds]
+        self._inside = set()
+        self._tripped = set()
+        self._order = sorted(range(len(self._bands)), key=lambda i: self._bands[i].critical.rpm)
+        self._sorted_rpm = [self._bands[i].critical.rpm for i in self._order]
+        # A band can only be entered within this fraction of the speed (largest margin).
+        self._reach = max((b.margin_pct for b in self._bands), default=0.0) / 100.0 + 1e-9
 
     @property
     def passing(self):
         """Return True while the speed is inside any critical-speed margin."""
-        return any(b.entry_ns is not None for b in self._bands)
+        return bool(self._inside)
 
     @property
     def level(self):
         """STALE without recent speed, else ERROR after a dwell, WARN inside a margin, OK."""
         if self._stale:
             return STALE
-        if any(b.tripped for b in self._bands):
+        if self._tripped:
             return ERROR
-        return WARN if self.passing else OK
+        return WARN if self._inside else OK
 
     def update(self, stamp_ns, rpm):
         """Advance with one plausible speed; return the AlarmEvent list of this step."""
@@ -222,15 +327,36 @@ class CriticalSpeedMonitor:
                 return events
         was_stale, before = self._stale, self.level
         self._stale = False
-        for band in self._bands:
-            events.extend(self._step(band, stamp_ns, rpm, was_stale))
+        if was_stale:
+            self.rate.reset()
+        self.rate.append(stamp_ns, rpm)
+        for i in self._candidates(rpm, was_stale):
+            events.extend(self._step(i, stamp_ns, rpm, was_stale))
         self._last_ns, self._last_rpm = stamp_ns, rpm
         if self.level != before:
             events.append(self._level_event(stamp_ns))
         return events
 
-    def _step(self, band, stamp_ns, rpm, was_stale):
-        """Advance one band; return its events."""
+    def _candidates(self, rpm, was_stale):
+        """
+        Return the indices (original order) of the bands this speed can change.
+
+        Bands inside their margin, bands whose critical speed lies within the
+        largest margin of ``rpm``, and bands passed since the last sample;
+        every other band is outside with no crossing and keeps its state.
+        """
+        low, high = sorted((rpm * (1.0 - self._reach), rpm * (1.0 + self._reach)))
+        if not was_stale and math.isfinite(self._last_rpm):
+            low, high = min(low, self._last_rpm), max(high, self._last_rpm)
+        near = self._order[bisect.bisect_left(self._sorted_rpm, low):
+                           bisect.bisect_right(self._sorted_rpm, high)]
+        if not self._inside:
+            return sorted(near)
+        return sorted(self._inside.union(near))
+
+    def _step(self, index, stamp_ns, rpm, was_stale):
+        """Advance band ``index``; return its events."""
+        band = self._bands[index]
         c, cfg = band.critical, self.config
         offset_pct = separation_pct(rpm, c.rpm)
         side = 1 if offset_pct > 0 else -1
@@ -244,19 +370,34 @@ class CriticalSpeedMonitor:
                                     f'{kind} through critical speed {band.label()} between '
                                     'two speed samples')]
             if abs(offset_pct) <= band.margin_pct:
-                band.entry_ns, band.entry_rpm = stamp_ns, rpm
+                band.entry_ns, band.entry_rpm, band.steady_ns = stamp_ns, rpm, 0
                 # After a stale gap the side it came from is unknown.
                 last_side = 1 if self._last_rpm > c.rpm else -1
                 band.entry_side = 0 if was_stale or math.isnan(self._last_rpm) else last_side
                 band.outside_since_ns = None
+                self._inside.add(index)
             return []
         if abs(offset_pct) <= band.margin_pct + cfg.hysteresis_pct:
             band.outside_since_ns = None
-            if not band.tripped and stamp_ns - band.entry_ns >= cfg.dwell_time_s * NS:
+            # NaN (no rate yet) counts as steady: the safe side.
+            if not abs(self.rate.rpm_s) >= cfg.steady_rate_rpm_s:
+                band.steady_ns += stamp_ns - self._last_ns
+            if band.tripped:
+                return []
+            if band.steady_ns >= cfg.dwell_time_s * NS:
                 band.tripped = True
+                self._tripped.add(index)
                 return [self._event(stamp_ns, ERROR, 'critical_dwell',
-                                    f'dwelling {(stamp_ns - band.entry_ns) / NS:.1f} s within '
+                                    f'dwelling {band.steady_ns / NS:.1f} s quasi-steady '
+                                    f'(|dN/dt| < {cfg.steady_rate_rpm_s:g} rpm/s) within '
                                     f'{band.margin_pct:.1f} % of critical speed {band.label()}')]
+            if stamp_ns - band.entry_ns >= cfg.max_inside_time_s * NS:
+                band.tripped = True
+                self._tripped.add(index)
+                return [self._event(stamp_ns, ERROR, 'critical_dwell',
+                                    f'inside {band.margin_pct:.1f} % of critical speed '
+                                    f'{band.label()} for {(stamp_ns - band.entry_ns) / NS:.1f} s '
+                                    f'(max_inside_time_s {cfg.max_inside_time_s:g} s)')]
             return []
         if band.outside_since_ns is None:
             band.outside_since_ns = stamp_ns
@@ -274,7 +415,9 @@ class CriticalSpeedMonitor:
             event = self._event(stamp_ns, WARN, 'critical_approach',
                                 f'left the margin of critical speed {band.label()} after '
                                 f'{duration_s:.1f} s without passing it')
-        band.entry_ns, band.tripped, band.outside_since_ns = None, False, None
+        band.clear()
+        self._inside.discard(index)
+        self._tripped.discard(index)
         return [event]
 
     def _event(self, stamp_ns, level, kind, message):
@@ -296,7 +439,9 @@ class CriticalSpeedMonitor:
             return []
         self._stale = True
         for band in self._bands:
-            band.entry_ns, band.tripped, band.outside_since_ns = None, False, None
+            band.clear()
+        self._inside, self._tripped = set(), set()
+        self.rate.reset()
         return [AlarmEvent(now_ns, self.SOURCE, STALE, 'level',
                            f'no speed for {(now_ns - self._last_ns) / NS:.1f} s')]
 
@@ -304,6 +449,7 @@ class CriticalSpeedMonitor:
         """Return the 'critical_speed' AlarmStatus (worst band named in the message)."""
         rpm = self._last_rpm
         values = {'speed_rpm': _fmt(rpm), 'speed_hz': _fmt(rpm / 60.0, 2),
+                  'speed_rate_rpm_s': _fmt(self.rate.rpm_s),
                   'implausible_speed_samples': str(self.implausible),
                   'last_event': self.last_event}
         nearest = min(self._bands, key=lambda b: abs(rpm - b.critical.rpm), default=None)
@@ -314,15 +460,16 @@ class CriticalSpeedMonitor:
                 'separation_pct': _fmt(separation_pct(rpm, c.rpm)),
                 'required_margin_pct': _fmt(nearest.margin_pct)})
         level = self.level
-        inside = [b for b in self._bands if b.entry_ns is not None]
+        inside = [self._bands[i] for i in sorted(self._inside)]
         if level == STALE:
             message = 'no speed data'
         elif inside:
             worst = max(inside, key=lambda b: (b.tripped, -abs(rpm - b.critical.rpm)))
-            dwell_s = (self._last_ns - worst.entry_ns) / NS
+            inside_s = (self._last_ns - worst.entry_ns) / NS
             what = 'dwelling' if worst.tripped else 'inside'
             message = (f'{what} {worst.margin_pct:.1f} % margin of critical speed '
-                       f'{worst.label()} for {dwell_s:.1f} s')
+                       f'{worst.label()} for {inside_s:.1f} s '
+                       f'({worst.steady_ns / NS:.1f} s quasi-steady)')
         else:
             message = 'clear of all critical speeds'
         return AlarmStatus(self.SOURCE, level, message, values)
@@ -436,7 +583,7 @@ class ModelDriftMonitor:
             best = np.argmin(np.abs(np.where(inside, error_pct, np.inf)))
             history = self._history.setdefault(int(index), deque(maxlen=cfg.averages))
             history.append(peaks[best])
-            f_meas = float(np.median(history))
+            f_meas = float(statistics.median(history))  # np.median costs 20x on 8 values
             error = (f_meas / f_pred - 1.0) * 100.0
             before = alarm.level
             alarm.update(abs(error), stamp_ns)
@@ -451,6 +598,11 @@ class ModelDriftMonitor:
         name, f_pred, f_meas, err = self._last[index]
         return (f'mode {index} ({name}) predicted {f_pred:.1f} Hz, measured {f_meas:.1f} Hz '
                 f'({err:+.1f} %)')
+
+    @property
+    def level(self):
+        """WARN while any mode has drifted, else OK."""
+        return WARN if any(a.level > OK for a in self._alarms.values()) else OK
 
     def status(self):
         """Return the 'model_drift' AlarmStatus naming every drifted mode and its error."""
@@ -606,20 +758,40 @@ class SensorHealthMonitor:
             return WARN
         return OK
 
+    def levels(self, channels=()):
+        """Return [(source, level)] of :meth:`statuses` without building the statuses."""
+        out = [('sensor_health/speed', self._level(self._speed_ns, self._speed_problem_ns))]
+        empty = {'last_ns': None, 'problem_ns': None}
+        for name in channels or tuple(self._channels):
+            ch = self._channels.get(name, empty)
+            out.append((f'sensor_health/{name}', self._level(ch['last_ns'], ch['problem_ns'])))
+        return out
+
+    def speed_status(self):
+        """Return the 'sensor_health/speed' AlarmStatus."""
+        level = self._level(self._speed_ns, self._speed_problem_ns)
+        message = {STALE: 'no speed data', WARN: 'bad speed samples', OK: 'ok'}[level]
+        return AlarmStatus('sensor_health/speed', level, message,
+                           {k: str(v) for k, v in self.speed.items()})
+
+    def channel_status(self, name):
+        """Return the 'sensor_health/<name>' AlarmStatus of one vibration channel."""
+        ch = self._channels.get(name, {'last_ns': None, 'problem_ns': None})
+        level = self._level(ch['last_ns'], ch['problem_ns'])
+        message = {STALE: 'no vibration data', WARN: ch.get('problem', ''), OK: 'ok'}[level]
+        values = {k: str(ch.get(k, 0)) for k in _COUNTERS}
+        values.update({k: str(v) for k, v in self.stream.items()})
+        return AlarmStatus(f'sensor_health/{name}', level, message, values)
+
+    def counters(self, name):
+        """Problem counts of vibration channel ``name``: dict of int with the _COUNTERS keys."""
+        ch = self._channels.get(name, {})
+        return {k: ch.get(k, 0) for k in _COUNTERS}
+
     def statuses(self, channels=()):
         """Return the 'sensor_health/<name>' AlarmStatus list (speed first, then channels)."""
-        speed_level = self._level(self._speed_ns, self._speed_problem_ns)
-        speed_msg = {STALE: 'no speed data', WARN: 'bad speed samples', OK: 'ok'}[speed_level]
-        out = [AlarmStatus('sensor_health/speed', speed_level, speed_msg,
-                           {k: str(v) for k, v in self.speed.items()})]
-        for name in channels or tuple(self._channels):
-            ch = self._channels.get(name, {'last_ns': None, 'problem_ns': None})
-            level = self._level(ch['last_ns'], ch['problem_ns'])
-            message = {STALE: 'no vibration data', WARN: ch.get('problem', ''), OK: 'ok'}[level]
-            values = {k: str(ch.get(k, 0)) for k in _COUNTERS}
-            values.update({k: str(v) for k, v in self.stream.items()})
-            out.append(AlarmStatus(f'sensor_health/{name}', level, message, values))
-        return out
+        return [self.speed_status()] + [self.channel_status(name)
+                                        for name in channels or tuple(self._channels)]
 
 
 class FirstOut:
@@ -638,14 +810,18 @@ class FirstOut:
 
     def update(self, statuses):
         """Update from the current AlarmStatus list (in priority order)."""
-        active = [s for s in statuses if s.level in (WARN, ERROR)]
+        self.update_levels([(s.source, s.level) for s in statuses])
+
+    def update_levels(self, levels):
+        """Update from the current (source, level) pairs (in priority order)."""
+        active = [(source, level) for source, level in levels if level in (WARN, ERROR)]
         if not active:
             self.alert = self.danger = None
             return
         if self.alert is None:
-            self.alert = active[0].source
+            self.alert = active[0][0]
         if self.danger is None:
-            self.danger = next((s.source for s in active if s.level == ERROR), None)
+            self.danger = next((source for source, level in active if level == ERROR), None)
 
     def mark(self, statuses):
         """Add a 'first_out' value ('alert'/'danger'/'alert,danger') to the first-out statuses."""

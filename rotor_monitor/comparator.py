@@ -8,6 +8,13 @@ all with message time stamps, so a bag replay reproduces the live alarm
 history. Each call returns a :class:`ComparatorOutput` with the alarm
 events and the spectra, order tracks and peaks for the dashboard. It never
 raises on bad data: problems are counted by the SensorHealthMonitor.
+
+Every call compares only the alarm levels; a status with its operator text
+is formatted when a level changes (for the event) or when
+:meth:`Comparator.statuses` is asked (the node's publisher), so a 100 Hz
+tach costs little. The shaft angle for the 1x phase is the order tracker's
+:class:`~rotor_monitor.order_tracking.ShaftAngle` (restarted after a speed
+gap longer than the stale timeout).
 """
 from collections import deque
 from dataclasses import dataclass, field
@@ -20,6 +27,7 @@ from rotor_monitor.alarms import (
     SetpointConfig, VibrationLevelMonitor)
 from rotor_monitor.dsp import band_rms, order_amplitudes, pick_peaks, SpectrumConfig, \
     StreamingSpectrum
+from rotor_monitor.order_tracking import ShaftAngle
 from rotor_monitor.prediction import modes_at, RPM_PER_RAD_S
 from rotor_monitor.records import AlarmEvent, LEVEL_NAMES, OverallLevel, STALE
 
@@ -90,59 +98,18 @@ class ComparatorOutput:
     channels: tuple = ()
 
 
-class _SpeedTrack:
+def _column_median(values):
     """
-    Recent reference-shaft speed and a continuous shaft angle.
+    Return the median of each column of ``values`` (n, n_channels), as np.median(axis=0).
 
-    The angle integrates the speed (trapezoid, exact for a linear ramp) and,
-    where the JointState gives a position, is offset to the measured angle,
-    so 1x phase is against the real key phasor.
+    np.partition directly: np.median's overhead is most of its cost on a spectrum.
     """
-
-    def __init__(self, capacity):
-        self.t = np.zeros(capacity, np.int64)
-        self.omega = np.zeros(capacity)
-        self.angle = np.zeros(capacity)
-        self.size = 0
-        self.offset = 0.0
-        self.phase_known = False
-
-    def append(self, stamp_ns, omega, position):
-        if self.size == self.t.size:
-            keep = self.t.size // 2
-            for a in (self.t, self.omega, self.angle):
-                a[:keep] = a[self.size - keep:self.size]
-            self.size = keep
-        angle = 0.0
-        if self.size:
-            dt = (stamp_ns - self.t[self.size - 1]) / NS
-            angle = self.angle[self.size - 1] + 0.5 * (omega + self.omega[self.size - 1]) * dt
-        i = self.size
-        self.t[i], self.omega[i], self.angle[i] = stamp_ns, omega, angle
-        self.size += 1
-        if position is not None and math.isfinite(position):
-            self.offset = position - angle
-            self.phase_known = True
-
-    def reset(self):
-        self.size = 0
-        self.phase_known = False
-
-    def rpm_at(self, stamp_ns):
-        if not self.size:
-            return math.nan
-        return float(np.interp(stamp_ns, self.t[:self.size], self.omega[:self.size])) \
-            * RPM_PER_RAD_S
-
-    def angle_at(self, times_ns):
-        """Shaft angle (rad) at ``times_ns`` (n,), quadratic between samples."""
-        t, w, a = self.t[:self.size], self.omega[:self.size], self.angle[:self.size]
-        k = np.clip(np.searchsorted(t, times_ns, side='right') - 1, 0, self.size - 1)
-        k1 = np.minimum(k + 1, self.size - 1)
-        span = np.where(k1 > k, (t[k1] - t[k]) / NS, 1.0)
-        alpha = np.where(k1 > k, (w[k1] - w[k]) / span, 0.0)
-        dt = (times_ns - t[k]) / NS
-        return a[k] + w[k] * dt + 0.5 * alpha * dt ** 2 + self.offset
+    n = values.shape[0]
+    mid = n // 2
+    if n % 2:
+        return np.partition(values, mid, axis=0)[mid]
+    part = np.partition(values, (mid - 1, mid), axis=0)
+    return 0.5 * (part[mid - 1] + part[mid])
 
 
 class Comparator:
@@ -161,9 +128,11 @@ class Comparator:
         self.channels = ()
         self.log = deque(maxlen=1000)
         self._analyzer = None
-        self._speed = _SpeedTrack(4096)
+        # 1x phase is against the tach angle where the JointState carries one.
+        self._speed = ShaftAngle(config.critical.stale_timeout_s, capacity=4096)
         self._suspect_until = {}
         self._last_levels = {}
+        self._last_pairs = None
         self.speed_rpm = math.nan
         self.blocks_processed = 0
         self.samples_processed = 0
@@ -194,9 +163,6 @@ class Comparator:
             self.health.speed_problem(sample.stamp_ns, 'implausible')
             return self._finish(out)
         position = None if sample.position_rad is None else float(sample.position_rad[index])
-        if self._speed.size and sample.stamp_ns - self._speed.t[self._speed.size - 1] > \
-                self.config.critical.stale_timeout_s * NS:
-            self._speed.reset()
         self._speed.append(sample.stamp_ns, omega, position)
         self.speed_rpm = rpm
         out.events.extend(e for e in events if e.kind != 'level')
@@ -255,10 +221,9 @@ class Comparator:
         band = (cfg.spectrum.band_hz[0], min(cfg.spectrum.band_hz[1], 0.5 * fs))
         acc = band_rms(frame.freqs_hz, frame.psd, band, 'acceleration')
         vel_mm_s = band_rms(frame.freqs_hz, frame.psd, band, 'velocity') * 1e3
-        fresh = self._speed.size and abs(
-            frame.stamp_ns - self._speed.t[self._speed.size - 1]) <= \
+        fresh = self._speed.size and abs(frame.stamp_ns - self._speed.end_ns) <= \
             cfg.critical.stale_timeout_s * NS
-        rpm = self._speed.rpm_at(frame.stamp_ns) if fresh else math.nan
+        rpm = float(self._speed.omega_at(frame.stamp_ns)) * RPM_PER_RAD_S if fresh else math.nan
         amp_1x = np.full(len(self.channels), math.nan)
         phase_1x = np.full(len(self.channels), math.nan)
         if rpm > 0:
@@ -266,7 +231,7 @@ class Comparator:
             times = frame.start_ns + np.arange(frame.segment.shape[0]) * (NS / fs)
             theta = self._speed.angle_at(times)
             amps = order_amplitudes(frame.segment, fs, theta, orders, cfg.spectrum.window)
-            phase = np.degrees(np.angle(amps)) if self._speed.phase_known \
+            phase = np.degrees(np.angle(amps)) if self._speed.phase_reference == 'tach' \
                 else np.full(amps.shape, math.nan)
             out.orders.append(OrderFrame(frame.stamp_ns, rpm, orders, np.abs(amps), phase))
             one = int(np.argmin(np.abs(orders - 1.0)))
@@ -288,7 +253,7 @@ class Comparator:
         out.overall.append(overall)
         if good and rpm > 0 and self.prediction is not None:
             psd = frame.psd[:, good]
-            norm = np.median(psd[1:], axis=0)
+            norm = _column_median(psd[1:])
             spectrum = np.mean(psd / np.where(norm > 0, norm, 1.0), axis=1)
             peaks, _ = pick_peaks(frame.freqs_hz, spectrum, cfg.peak_count,
                                   cfg.peak_prominence_db, band)
@@ -297,6 +262,27 @@ class Comparator:
                               self._orders() * rpm / 60.0)
 
     # -- outputs ----------------------------------------------------------
+    def _sources(self):
+        """Return [(source, level)] of every alarm source in statuses() order, no formatting."""
+        pairs = [(self.critical.SOURCE, self.critical.level)]
+        pairs += [(self.levels[name].source, self.levels[name].alarm.level)
+                  for name in self.channels if name in self.levels]
+        pairs.append((self.drift.SOURCE, self.drift.level))
+        pairs += self.health.levels(self.channels)
+        return pairs
+
+    def _status(self, source):
+        """Return the AlarmStatus of one source (without the first-out mark)."""
+        if source == self.critical.SOURCE:
+            return self.critical.status()
+        if source == self.drift.SOURCE:
+            return self.drift.status()
+        kind, name = source.split('/', 1)
+        if kind == 'vibration_level':
+            return self.levels[name].status()
+        return self.health.speed_status() if name == 'speed' else \
+            self.health.channel_status(name)
+
     def statuses(self):
         """Return every AlarmStatus: critical speed, levels per sensor, drift, sensor health."""
         statuses = [self.critical.status()]
@@ -307,18 +293,28 @@ class Comparator:
         return self.first_out.mark(statuses)
 
     def _finish(self, out, stamp_ns=None):
-        """Add level-change events since the last call and log every event."""
-        statuses = self.statuses()
-        if stamp_ns is None:
-            stamp_ns = self.health.now_ns or 0
-        for s in statuses:
-            if self._last_levels.get(s.source, None) != s.level:
-                if s.source in self._last_levels or s.level != STALE:
-                    out.events.append(AlarmEvent(stamp_ns, s.source, s.level, 'level',
-                                                 f'{LEVEL_NAMES[s.level]}: {s.message}'))
-                self._last_levels[s.source] = s.level
-        out.events.sort(key=lambda e: e.stamp_ns)
-        self.log.extend(out.events)
+        """
+        Add level-change events since the last call and log every event.
+
+        Only the levels are compared on every call; a status (with its
+        operator text) is formatted only for a source whose level changed.
+        """
+        pairs = self._sources()
+        if pairs != self._last_pairs:
+            self._last_pairs = pairs
+            self.first_out.update_levels(pairs)
+            if stamp_ns is None:
+                stamp_ns = self.health.now_ns or 0
+            for source, level in pairs:
+                if self._last_levels.get(source, None) != level:
+                    if source in self._last_levels or level != STALE:
+                        message = self._status(source).message
+                        out.events.append(AlarmEvent(stamp_ns, source, level, 'level',
+                                                     f'{LEVEL_NAMES[level]}: {message}'))
+                    self._last_levels[source] = level
+        if out.events:
+            out.events.sort(key=lambda e: e.stamp_ns)
+            self.log.extend(out.events)
         out.channels = self.channels
         return out
 

@@ -37,7 +37,12 @@ PARAMETERS = {
     'averages': (4, 'Segments in the PSD average', (1, 1000)),
     'band_low_hz': (10.0, 'Low edge of the overall-level band, Hz (ISO 20816: 10)', (0.0, 1e5)),
     'band_high_hz': (1000.0, 'High edge of the overall-level band, Hz', (0.1, 1e5)),
-    'dwell_time_s': (10.0, 'Time inside a critical-speed margin before ERROR, s', (0.0, 1e4)),
+    'dwell_time_s': (10.0, 'Quasi-steady time inside a critical-speed margin before ERROR, s',
+                     (0.0, 1e4)),
+    'steady_rate_rpm_s': (20.0, 'Speed rate below which the machine dwells (quasi-steady); '
+                          'faster is a run-up/coast-down pass, rpm/s', (0.0, 1e5)),
+    'max_inside_time_s': (60.0, 'Time inside a critical-speed margin before ERROR at any '
+                          'rate, s', (0.1, 1e5)),
     'critical_hysteresis_pct': (1.0, 'Margin exit hysteresis, % of the critical speed',
                                 (0.0, 50.0)),
     'critical_off_delay_s': (0.5, 'Time outside before a critical WARN clears, s', (0.0, 1e3)),
@@ -86,7 +91,8 @@ def comparator_config(p):
                                 (p['band_low_hz'], p['band_high_hz'])),
         critical=CriticalSpeedConfig(
             p['dwell_time_s'], p['critical_hysteresis_pct'], p['critical_off_delay_s'],
-            p['default_margin_pct'], p['max_acceleration_rpm_s'], p['stale_timeout_s']),
+            p['default_margin_pct'], p['max_acceleration_rpm_s'], p['stale_timeout_s'],
+            steady_rate_rpm_s=p['steady_rate_rpm_s'], max_inside_time_s=p['max_inside_time_s']),
         level=SetpointConfig(p['alert_mm_s'], p['danger_mm_s'], p['level_hysteresis'],
                              p['level_on_delay_s'], p['level_off_delay_s']),
         passing_multiplier=p['passing_multiplier'],

@@ -6,9 +6,22 @@ ingest_node decodes them (config/rig.dbc), model_node publishes the
 predicted critical speeds, comparator_node raises the alarms and writes the
 Rerun dashboard to ``demo.rrd``. The terminal shows the predicted critical
 speeds, then every alarm level change and critical-speed event as the
-run-up approaches and passes them, then a summary. The run ends by itself
-(about 60 s of run-up at real time by default). DDS stays on this host
+run-up approaches, passes and dwells at them, then a summary. The default
+profile (:data:`DEFAULT_PROFILE`, 75 s at real time) runs up at 150-170
+rpm/s with a 15 s hold at one predicted critical speed (passes, one dwell
+ERROR), then coasts down; the run ends by itself. DDS stays on this host
 (shared memory, a random domain) unless the environment says otherwise.
+
+The simulator, the three nodes and the terminal share one Python process
+(the virtual CAN bus only connects buses in one process) and its GIL. So
+the nodes run on one executor thread (every ready callback of a wake-up in
+turn: the 100 Hz speed cannot starve the vibration callback) without
+parameter services (less executor work per wake-up); the sender catches
+up by sending at once when it falls behind the wall clock it stamps the
+frames with; and the demo's comparator uses :data:`DEMO_STALE_TIMEOUT_S`
+instead of the node's 1 s, so a second of lag on a loaded machine is not
+reported as stale data. The summary says how far behind the sending ran;
+a source that really stops still turns STALE.
 """
 import os
 import random
@@ -29,6 +42,12 @@ HOST_ONLY = {
 
 # Summary order of the levels, least severe first (records: OK 0, WARN 1, ERROR 2, STALE 3).
 SEVERITY = (0, 3, 1, 2)
+# Run-up to the example rig's 1x critical of mode 3 (1747 rpm), hold there 15 s (longer than the
+# 10 s dwell time: ERROR), on to 6000 rpm at 170 rpm/s (passes), coast down at 167 rpm/s.
+DEFAULT_PROFILE = ('runup:1000:1747:5s,steady:1747:15s,runup:1747:6000:25s,'
+                   'coastdown:6000:1000:30s')
+# The one-process demo's sender may lag the wall clock by a second or two under CPU load.
+DEMO_STALE_TIMEOUT_S = 3.0
 
 
 def register(subparsers):
@@ -38,8 +57,8 @@ def register(subparsers):
         'demo', help='simulated run-up through the critical speeds, watched live',
         description=__doc__.split('\n\n')[0])
     add_simulation_arguments(parser)
-    parser.add_argument('--profile', default='runup:1000:6000:60s',
-                        help='speed profile (default runup:1000:6000:60s)')
+    parser.add_argument('--profile', default=DEFAULT_PROFILE,
+                        help=f'speed profile (default {DEFAULT_PROFILE})')
     parser.add_argument('--rate', type=float, default=1.0,
                         help='playback speed: 1 = real time (default), 2 = twice as fast')
     parser.add_argument('--rrd', default='demo.rrd', help='dashboard file (default demo.rrd)')
@@ -110,7 +129,7 @@ def handler(args):
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rotor_monitor.comparator_node import ComparatorNode
     from rotor_monitor.ingest_node import IngestNode
@@ -128,18 +147,25 @@ def handler(args):
     rrd = os.path.abspath(args.rrd)
     rclpy.init()
     nodes = []
-    executor = MultiThreadedExecutor(num_threads=3)
+    # One executor thread: it runs every ready callback of a wake-up in turn. With several
+    # threads, the comparator's busy (mutually exclusive) callback group made them skip its
+    # vibration callback while 100 Hz speed messages kept it busy: vibration went stale.
+    executor = SingleThreadedExecutor()
+    # No parameter services in this one-process demo: rclpy's executor rescans every
+    # service of every node on each wake-up (most of the CPU of the process).
+    lean = {'start_parameter_services': False}
     try:
-        nodes.append(ModelNode(parameter_overrides=[
+        nodes.append(ModelNode(**lean, parameter_overrides=[
             Parameter('config', value=os.path.abspath(args.config))]))
         print_critical_speeds(nodes[0].prediction)
         # Alarms every 0.1 s so the terminal sees each critical-speed event of a fast run-up.
-        nodes.append(ComparatorNode(parameter_overrides=[
-            Parameter('rerun_save_path', value=rrd), Parameter('alarm_period_s', value=0.1)]))
-        nodes.append(IngestNode(parameter_overrides=[
+        nodes.append(ComparatorNode(**lean, parameter_overrides=[
+            Parameter('rerun_save_path', value=rrd), Parameter('alarm_period_s', value=0.1),
+            Parameter('stale_timeout_s', value=DEMO_STALE_TIMEOUT_S)]))
+        nodes.append(IngestNode(**lean, parameter_overrides=[
             Parameter('channel', value=channel), Parameter('fd', value=True),
             *[Parameter(k, value=v) for k, v in ingest_parameters(channel_map).items()]]))
-        listener = rclpy.create_node('demo_terminal')
+        listener = rclpy.create_node('demo_terminal', **lean)
         nodes.append(listener)
         printer = AlarmPrinter(time.monotonic())
         listener.create_subscription(DiagnosticArray, TOPIC_ALARMS, printer, ALARM_QOS)
@@ -156,7 +182,9 @@ def handler(args):
         printer.start_wall = time.monotonic()
         bus = open_bus(f'virtual:{channel}')
         try:
+            send_start = time.monotonic()
             send_frames(bus, frames, args.rate)
+            late_s = time.monotonic() - send_start - run.profile.duration_s / max(args.rate, 1e-9)
         finally:
             bus.shutdown()
         time.sleep(1.5)
@@ -169,7 +197,9 @@ def handler(args):
         rclpy.try_shutdown()
     print(f'\nDone: {counters.frames} frames ingested ({counters.dropped} dropped, '
           f'{counters.sequence_gaps} gaps), {counters.blocks} vibration blocks, '
-          f'{comparator.blocks_processed} analysed; {printer.changes} alarm level changes.')
+          f'{comparator.blocks_processed} analysed; {printer.changes} alarm level changes; '
+          f'the simulator finished sending {max(late_s, 0.0):.1f} s behind real time '
+          f'(stale timeout {DEMO_STALE_TIMEOUT_S:g} s).')
     from rotor_monitor.records import LEVEL_NAMES
     for source, level in sorted(printer.worst.items()):
         print(f'  worst {source}: {LEVEL_NAMES[level]}')

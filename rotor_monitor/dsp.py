@@ -16,6 +16,7 @@ exp(j * order * theta(t)), theta the shaft angle of the reference shaft.
 """
 from collections import deque
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -62,9 +63,16 @@ class SpectrumConfig:
         return max(1, int(round(self.nperseg * (1.0 - self.overlap))))
 
 
+@functools.lru_cache(maxsize=32)
 def window_weights(window, nperseg):
-    """Return (w (nperseg,), coherent gain sum(w), power sum(w^2)) of a periodic window."""
+    """
+    Return (w (nperseg,), coherent gain sum(w), power sum(w^2)) of a periodic window.
+
+    Cached (scipy builds a window in about 0.1 ms, every segment needs one);
+    ``w`` is read-only, shared by every caller.
+    """
     w = signal.get_window(window, nperseg, fftbins=True).astype(np.float64)
+    w.setflags(write=False)
     return w, float(w.sum()), float(np.dot(w, w))
 
 
@@ -125,13 +133,36 @@ def order_amplitudes(segment, fs, theta, orders, window):
     at theta = -phase / order).
     """
     w, coherent, _ = window_weights(window, segment.shape[0])
-    phase = np.outer(np.asarray(orders, dtype=np.float64), theta)
+    phasors = order_phasors(np.asarray(orders, dtype=np.float64), np.asarray(theta))
     # Real BLAS products on a contiguous copy: a strided or mixed complex @ real
     # product falls off BLAS and is two orders of magnitude slower.
     data = np.ascontiguousarray(segment, dtype=np.float64)
-    re = (np.cos(phase) * w) @ data
-    im = (np.sin(phase) * w) @ data
+    re = (phasors.real * w) @ data
+    im = (phasors.imag * w) @ data
     return (2.0 / coherent) * (re - 1j * im)
+
+
+def order_phasors(orders, theta):
+    """
+    Return exp(j * order * theta) (n_orders, n) for ``orders`` (n_orders,) and ``theta`` (n,) rad.
+
+    Whole and half orders (the engine orders of a four-stroke) are powers of
+    exp(j * theta / 2): one complex exponential and a few products instead of
+    one exponential per order, which dominates the order tracking cost.
+    """
+    halves = np.rint(2.0 * orders)
+    top = int(halves.max()) if orders.size else 0
+    if not orders.size or np.any(np.abs(2.0 * orders - halves) > 1e-9) or \
+            np.any(halves < 1) or top > 4 * orders.size:
+        return np.exp(1j * np.outer(orders, theta))
+    out = np.empty((orders.size, theta.size), np.complex128)
+    base = np.exp(0.5j * theta)
+    power = base
+    for k in range(1, top + 1):
+        if k > 1:
+            power = power * base
+        out[halves == k] = power
+    return out
 
 
 def pick_peaks(freqs_hz, spectrum, count=8, prominence_db=6.0, band_hz=(0.0, math.inf)):

@@ -207,19 +207,28 @@ class ShaftAngle:
 
     def angle_at(self, times_ns):
         """
-        Return the shaft angle (rad) at ``times_ns`` (n,) int64 within the record.
+        Return the shaft angle (rad) at ``times_ns`` (n,) int64.
 
-        Cubic Hermite between samples (angles, speeds as slopes).
+        Cubic Hermite between samples (angles, speeds as slopes); outside
+        the record the angle runs on at the first / last sample's speed (a
+        cubic extrapolated past its interval amplifies speed noise).
         """
         t, w, a = self.t[:self.size], self.omega[:self.size], self.angle[:self.size]
-        k = np.clip(np.searchsorted(t, times_ns, side='right') - 1, 0, max(self.size - 2, 0))
+        times_ns = np.asarray(times_ns)
         if self.size < 2:
-            return a[0] + w[0] * (np.asarray(times_ns) - t[0]) / NS
+            return a[0] + w[0] * (times_ns - t[0]) / NS
+        k = np.clip(np.searchsorted(t, times_ns, side='right') - 1, 0, self.size - 2)
         h = (t[k + 1] - t[k]) / NS
-        s = (np.asarray(times_ns) - t[k]) / NS / h
-        h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
-        h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
-        return h00 * a[k] + h10 * h * w[k] + h01 * a[k + 1] + h11 * h * w[k + 1]
+        s = np.clip((times_ns - t[k]) / NS / h, 0.0, 1.0)
+        a0, a1, hw0, hw1 = a[k], a[k + 1], h * w[k], h * w[k + 1]
+        # Hermite basis collected in powers of s (Horner form).
+        theta = a0 + s * (hw0 + s * (3.0 * (a1 - a0) - 2.0 * hw0 - hw1 +
+                                     s * (2.0 * (a0 - a1) + hw0 + hw1)))
+        if np.any(times_ns > t[-1]) or np.any(times_ns < t[0]):
+            # Beyond the record: constant speed from the nearest end.
+            theta = theta + np.where(times_ns > t[-1], w[-1] * (times_ns - t[-1]) / NS, 0.0) + \
+                np.where(times_ns < t[0], w[0] * (times_ns - t[0]) / NS, 0.0)
+        return theta
 
     def omega_at(self, times_ns):
         """Return the shaft speed (rad/s) at ``times_ns``, linear between samples."""

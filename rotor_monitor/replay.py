@@ -75,7 +75,7 @@ class ReplaySettings:
     comparator: ComparatorConfig = ComparatorConfig()
     order_tracking: OrderTrackingConfig = OrderTrackingConfig()
     resonance: ResonanceConfig = ResonanceConfig()
-    n_modes: int = 8
+    n_modes: int = 16
     tick_period_s: float = 0.1
     speed_bin_pct: float = 0.25
     cascade_bins: int = 150
@@ -363,7 +363,6 @@ class _Replay:
         self._last_speed = None
         self._speed_range = [math.inf, -math.inf]
         self.view = None
-        self._submitted = 0
         self._rerun_next_ns = None
 
     # -- helpers ----------------------------------------------------------
@@ -457,11 +456,9 @@ class _Replay:
 
     def _sensor_problems(self, block, end_ns):
         """Turn the comparator's sensor-health counters into per-channel problem intervals."""
-        for status in self.comparator.health.statuses(block.channels):
-            name = status.source.split('/', 1)[1]
-            if name == 'speed':
-                continue
-            counts = [int(status.values.get(k, 0)) for k in HEALTH_KEYS]
+        for name in block.channels:
+            counters = self.comparator.health.counters(name)
+            counts = [counters[k] for k in HEALTH_KEYS]
             before = self._health.get(name, [0] * len(HEALTH_KEYS))
             for kind, now, was in zip(HEALTH_KEYS, counts, before):
                 if now > was:
@@ -493,16 +490,10 @@ class _Replay:
         """Log the dashboard to an .rrd file with the live node's RerunView."""
         from rotor_monitor.rerun_view import RerunSinks, RerunView
         Path(path).parent.mkdir(parents=True, exist_ok=True)
+        # Logged in this thread: offline nothing must be dropped, nothing needs a queue.
         self.view = RerunView(RerunSinks(save_path=str(path)), recording_id='replay',
-                              queue_size=512)
-        self._submit(self.prediction)
-
-    def _submit(self, record):
-        """Queue a record for the dashboard, waiting when the worker is behind (offline)."""
-        while self._submitted - self.view.logged - self.view.dropped > 256:
-            time.sleep(0.001)
-        self.view.submit(record)
-        self._submitted += 1
+                              start=False)
+        self.view.log_now(self.prediction)
 
     def _rerun(self, record, out):
         """Feed the dashboard at most ~5 records per second of bag time (and every alarm)."""
@@ -512,9 +503,9 @@ class _Replay:
         due = self._rerun_next_ns is None or stamp >= self._rerun_next_ns
         if due:
             self._rerun_next_ns = stamp + NS // 5
-            self._submit(record)
+            self.view.log_now(record)
         if out.events or (due and out.spectra):
-            self._submit(out)
+            self.view.log_now(out)
 
     def close_rerun(self):
         """Flush and close the .rrd."""

@@ -4,8 +4,10 @@ Test-cell dashboard in Rerun, fed from a queue so ROS callbacks never wait.
 :class:`RerunView` takes records (SpeedSample, VibrationBlock, Prediction,
 ComparatorOutput) through :meth:`RerunView.submit`, which only appends to a
 bounded queue (the oldest item is dropped and counted when full); a worker
-thread logs them. Sinks (any combination): spawn a viewer, serve gRPC on
-127.0.0.1 for a web viewer, save an .rrd file.
+thread logs them. Offline (the replay) :meth:`RerunView.log_now` logs in
+the caller's thread instead: no queue, no drops, no back-pressure. Sinks
+(any combination): spawn a viewer, serve gRPC on 127.0.0.1 for a web
+viewer, save an .rrd file.
 
 Entities (timeline ``stamp`` = message time):
 
@@ -229,13 +231,23 @@ class RerunView:
                 if not self._queue:
                     return
                 record = self._queue.popleft()
-            try:
-                self._log(record)
-                self.logged += 1
-            except Exception as exc:  # noqa: B902 - the dashboard must never stop the monitor
-                self.rec.log('alarms/log', rr.TextLog(f'dashboard: cannot log '
-                                                      f'{type(record).__name__}: {exc}',
-                                                      level=rr.TextLogLevel.WARN))
+            self.log_now(record)
+
+    def log_now(self, record):
+        """
+        Log one record in the calling thread, bypassing the queue (offline replay).
+
+        Nothing is dropped and nothing waits for the worker; use it instead of
+        :meth:`submit` on a view made with ``start=False``. A record that cannot
+        be logged is reported in the alarm log, never raised.
+        """
+        try:
+            self._log(record)
+            self.logged += 1
+        except Exception as exc:  # noqa: B902 - the dashboard must never stop the monitor
+            self.rec.log('alarms/log', rr.TextLog(f'dashboard: cannot log '
+                                                  f'{type(record).__name__}: {exc}',
+                                                  level=rr.TextLogLevel.WARN))
 
     def _log(self, record):
         """Dispatch one record to its logger."""

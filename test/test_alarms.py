@@ -4,7 +4,7 @@ import pytest
 from rotor_model.results import CampbellResult, CriticalSpeed, TrackedMode
 from rotor_monitor.alarms import (
     AlertDangerAlarm, CriticalSpeedConfig, CriticalSpeedMonitor, FirstOut, ModelDriftConfig,
-    SetpointConfig, VibrationLevelMonitor)
+    SetpointConfig, SpeedRate, VibrationLevelMonitor)
 from rotor_monitor.comparator import Comparator, ComparatorConfig
 from rotor_monitor.dsp import SpectrumConfig
 from rotor_monitor.records import (
@@ -12,6 +12,7 @@ from rotor_monitor.records import (
 from scipy import signal
 
 S = 1_000_000_000
+RATE_WINDOW_S = 1.0  # the speed-rate window of CriticalSpeedMonitor
 RAD_S_PER_RPM = 2 * np.pi / 60
 
 
@@ -71,8 +72,8 @@ def test_critical_speed_fast_run_up_is_an_event_not_a_trip():
     assert '500 rpm/s' in passes[0].message or '49' in passes[0].message
 
 
-def test_critical_speed_dwell_trips_after_dwell_time():
-    """Holding 2950 rpm inside the margin trips ERROR after dwell_time_s, not before."""
+def test_critical_speed_dwell_at_steady_speed_trips_after_dwell_time():
+    """Holding 2950 rpm inside the margin trips ERROR once dwell_time_s is spent quasi-steady."""
     monitor = CriticalSpeedMonitor(CriticalSpeedConfig(dwell_time_s=5.0))
     monitor.set_critical_speeds([critical()])
     t = np.arange(0, 10, 0.05)
@@ -80,14 +81,74 @@ def test_critical_speed_dwell_trips_after_dwell_time():
     events, levels = run_speed(monitor, t, rpm)
     levels = np.array(levels)
     t_in = t[np.argmax(rpm >= 3000 / 1.1)]
+    t_hold = 0.95  # 2950 rpm reached; the 1 s rate window lags by at most RATE_WINDOW_S
     assert t_in == pytest.approx(0.75)
     assert np.all(levels[t < t_in - 1e-9] == OK)
-    assert np.all(levels[(t >= t_in - 1e-9) & (t < t_in + 5 - 1e-9)] == WARN)
-    assert np.all(levels[t >= t_in + 5 - 1e-9] == ERROR)
+    assert np.all(levels[(t >= t_in - 1e-9) & (t < t_hold + 5 - 1e-9)] == WARN)
+    assert np.all(levels[t >= t_hold + 5 + RATE_WINDOW_S] == ERROR)
     dwell = [e for e in events if e.kind == 'critical_dwell']
-    assert len(dwell) == 1 and dwell[0].level == ERROR
-    assert dwell[0].stamp_ns == pytest.approx((t_in + 5) * S, abs=0.01 * S)
+    assert len(dwell) == 1 and dwell[0].level == ERROR and 'quasi-steady' in dwell[0].message
+    assert (t_hold + 5) * S <= dwell[0].stamp_ns <= (t_hold + 5 + RATE_WINDOW_S) * S
     assert 'dwelling' in monitor.status().message
+    assert abs(float(monitor.status().values['speed_rate_rpm_s'])) < 1.0
+
+
+def test_critical_speed_slow_sweep_is_a_pass_not_a_dwell():
+    """A 40 rpm/s run-up with tach noise spends 15 s in the 10 % margin: WARN and a pass only."""
+    monitor = CriticalSpeedMonitor(CriticalSpeedConfig(dwell_time_s=5.0, steady_rate_rpm_s=20.0))
+    monitor.set_critical_speeds([critical()])
+    t = np.arange(0, 30, 0.01)
+    rpm = 2400 + 40 * t + np.random.default_rng(1).normal(0.0, 3.0, t.size)
+    events, levels = run_speed(monitor, t, rpm)
+    levels = np.array(levels)
+    inside = (rpm >= 3000 / 1.1 + 10) & (rpm <= 3000 / 0.9 - 10)
+    assert np.ptp(t[inside]) > 14.0 and np.all(levels[inside] == WARN)
+    assert ERROR not in levels and levels[-1] == OK
+    passes = [e for e in events if e.kind == 'critical_pass']
+    assert len(passes) == 1 and passes[0].level == WARN and '(40 rpm/s)' in passes[0].message
+
+
+def test_critical_speed_dwell_accumulates_over_holds_and_caps_slow_sweeps():
+    """Two 3 s holds in one margin add up past dwell_time_s; a 25 rpm/s crawl trips by time."""
+    cfg = CriticalSpeedConfig(dwell_time_s=5.0, max_inside_time_s=15.0)
+    monitor = CriticalSpeedMonitor(cfg)
+    monitor.set_critical_speeds([critical()])
+    # 100 rpm/s with holds at 2900 and 3100 rpm, 3.5 s each (about 3 s each once the 1 s rate
+    # window has seen it): 6 s quasi-steady in all.
+    t = np.arange(0, 20, 0.01)
+    rpm = np.interp(t, [0, 5, 8.5, 10.5, 14, 20], [2400, 2900, 2900, 3100, 3100, 3800])
+    events, levels = run_speed(monitor, t, rpm)
+    dwell = [e for e in events if e.kind == 'critical_dwell']
+    assert len(dwell) == 1 and 'quasi-steady' in dwell[0].message
+    assert 10.5 * S < dwell[0].stamp_ns < 14 * S  # during the second hold, not the first
+    assert [e.level for e in events if e.kind == 'critical_pass'] == [ERROR]
+    # 25 rpm/s (never quasi-steady) through 2727-3333 rpm takes 24 s > max_inside_time_s.
+    monitor = CriticalSpeedMonitor(cfg)
+    monitor.set_critical_speeds([critical()])
+    t = np.arange(0, 50, 0.01)
+    events, levels = run_speed(monitor, t, 2500 + 25 * t)
+    dwell = [e for e in events if e.kind == 'critical_dwell']
+    t_in = (3000 / 1.1 - 2500) / 25
+    assert len(dwell) == 1 and 'max_inside_time_s 15 s' in dwell[0].message
+    assert dwell[0].stamp_ns == pytest.approx((t_in + 15) * S, abs=0.02 * S)
+    assert ERROR not in levels[:int((t_in + 14.9) * 100)]
+    with pytest.raises(ValueError, match='max_inside_time_s=0'):
+        CriticalSpeedConfig(max_inside_time_s=0)
+    with pytest.raises(ValueError, match='steady_rate_rpm_s=-1'):
+        CriticalSpeedConfig(steady_rate_rpm_s=-1)
+
+
+def test_speed_rate_is_robust_to_a_bad_sample():
+    """The median slope over 1 s reads a 50 rpm/s ramp within 1 rpm/s despite a 300 rpm spike."""
+    rate = SpeedRate(window_s=1.0, update_s=0.0)
+    assert np.isnan(rate.rpm_s)
+    for k, t in enumerate(np.arange(0, 2, 0.01)):
+        rate.append(int(t * S), 1000 + 50 * t + (300.0 if k == 180 else 0.0))
+    assert rate.rpm_s == pytest.approx(50.0, abs=1.0)
+    slow = SpeedRate(window_s=1.0, update_s=0.0)  # one sample every 2 s: the last two
+    for t in (0.0, 2.0, 4.0):
+        slow.append(int(t * S), 1000 + 30 * t)
+    assert slow.rpm_s == pytest.approx(30.0)
 
 
 def test_critical_speed_approach_hysteresis_and_coast_down():
@@ -125,6 +186,10 @@ def test_critical_speed_stale_and_implausible_speed():
     events = monitor.tick(int(1.5 * S))
     assert monitor.level == STALE and events[0].level == STALE
     assert monitor.status().message == 'no speed data'
+    # The rate history is gone too: a restart does not mix old and new speeds.
+    assert np.isnan(monitor.rate.rpm_s)
+    run_speed(monitor, [5.0, 5.1], [3000, 3000])
+    assert monitor.level == WARN and monitor.rate.rpm_s == 0.0
 
 
 def test_vibration_level_multiplier_while_passing():

@@ -1,4 +1,4 @@
-"""The dashboard: what a comparator run logs, read back from the .rrd; the queue drops oldest."""
+"""The dashboard: what a comparator run logs, read back from the .rrd; queue and offline paths."""
 import socket
 
 import numpy as np
@@ -85,6 +85,22 @@ def test_queue_drops_oldest_and_counts(tmp_path):
     view.close()
     speeds = column(read_rrd(str(tmp_path / 'q.rrd'))['/speed/engine'], 'Scalars:scalars')
     np.testing.assert_allclose(speeds * 2 * np.pi / 60, [6.0, 7.0, 8.0, 9.0])
+
+
+def test_log_now_logs_everything_in_the_caller_thread(tmp_path):
+    """Offline logging: no queue, nothing dropped, a bad record reported in the alarm log."""
+    path = str(tmp_path / 'offline.rrd')
+    view = RerunView(RerunSinks(save_path=path), queue_size=4, start=False)
+    for k in range(10):
+        view.log_now(SpeedSample(k * S, ('engine',), np.array([float(k)])))
+    view.log_now('not a record')
+    view.close()
+    assert view.dropped == 0 and view.logged == 10
+    got = read_rrd(path)
+    speeds = column(got['/speed/engine'], 'Scalars:scalars')
+    np.testing.assert_allclose(speeds * 2 * np.pi / 60, np.arange(10.0))
+    texts = [str(t) for row in rows(got['/alarms/log'], 'TextLog:text') for t in row]
+    assert any('cannot log str' in t for t in texts)
 
 
 def listening_addresses(port):
