@@ -46,6 +46,7 @@ from rotor_monitor.messages import (
     TOPIC_SPEED, TOPIC_VIBRATION, VIBRATION_QOS)
 from rotor_monitor.records import AlarmStatus, ERROR, OK, STALE, WARN
 from rotor_monitor.sources import open_source
+from rotor_monitor.spin import init_with_stop_event
 from sensor_msgs.msg import JointState, PointCloud2
 
 PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -251,10 +252,10 @@ class IngestNode(Node):
 
 def main(args=None):
     """Run the ingest node until Ctrl-C (or the end of a replay with shutdown_at_end)."""
-    rclpy.init(args=args)
+    stop = init_with_stop_event(args)
     node = IngestNode()
     try:
-        while rclpy.ok() and not node.finished:
+        while rclpy.ok() and not stop.is_set() and not node.finished:
             rclpy.spin_once(node, timeout_sec=0.2)
         node._publish_diagnostics()
     except (KeyboardInterrupt, ExternalShutdownException):

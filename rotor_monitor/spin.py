@@ -1,9 +1,12 @@
 """The ``main()`` every node console script shares: init, build, spin, clean up."""
+import signal
 import sys
+import threading
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
 
 def spin_node(node_class, args=None):
@@ -28,3 +31,19 @@ def spin_node(node_class, args=None):
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def init_with_stop_event(args=None):
+    """
+    Initialise rclpy with our own SIGINT/SIGTERM handling; return the stop Event.
+
+    rclpy's handlers invalidate the context at once, so node threads (the
+    ingest pump) publishing at that moment die with RCLError. Here a signal
+    only sets the Event; the caller stops its nodes, then shuts rclpy down.
+    Call from the main thread.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
+    return stop

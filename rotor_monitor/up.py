@@ -2,7 +2,7 @@
 ``rotor-monitor up --config CONFIG``: the whole node suite in one process.
 
 For machines without ``ros2 launch``: model_node and comparator_node (and,
-with ``--ingest``, ingest_node) share one MultiThreadedExecutor. Options
+with ``--ingest``, ingest_node) share one SingleThreadedExecutor. Options
 map to node parameters; ``--params-file`` takes the usual ROS 2 YAML
 (node-name sections, e.g. config/model_node.yaml), and ``--namespace``
 puts every topic under the test cell's namespace.
@@ -12,9 +12,10 @@ import os
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rotor_model.config import load_config
+from rotor_monitor.spin import init_with_stop_event
 
 
 def register(sub):
@@ -54,7 +55,7 @@ def run(args):
     # Imported here so `rotor-monitor --help` works without a ROS middleware.
     from rotor_monitor.comparator_node import ComparatorNode
     from rotor_monitor.model_node import ModelNode
-    rclpy.init()
+    stop = init_with_stop_event()
     nodes = []
     try:
         nodes.append(ModelNode(**_node_kwargs(args, {'config': os.path.abspath(args.config)})))
@@ -64,11 +65,13 @@ def run(args):
         if args.ingest:
             from rotor_monitor.ingest_node import IngestNode
             nodes.append(IngestNode(**_node_kwargs(args, {})))
-        executor = MultiThreadedExecutor()
+        # One thread runs every ready callback of a wake-up in turn; rclpy's multi-threaded
+        # executor starved the comparator's vibration callback behind 100 Hz speed messages.
+        executor = SingleThreadedExecutor()
         for node in nodes:
             executor.add_node(node)
         end = time.monotonic() + args.duration if args.duration > 0 else math.inf
-        while rclpy.ok() and time.monotonic() < end:
+        while rclpy.ok() and not stop.is_set() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -261,6 +261,51 @@ def test_rotor_monitor_up_in_another_process(ros, tmp_path):
     assert 'published prediction' in out, out
 
 
+def test_rotor_monitor_up_with_ingest_replays_a_can_log(ros, tmp_path):
+    """`up --ingest`: a simulated CAN log at a critical speed reaches the comparator's alarms."""
+    from rotor_model.config import load_config
+    from rotor_monitor.simulate_cmd import ingest_parameters
+    from rotor_monitor.simulator import channel_map_for
+    import yaml
+    critical_rpm = 1747.0     # the example rig's 1X critical of mode 3
+    log = tmp_path / 'steady.log'
+    assert cli_main(['simulate', '--config', RIG, '--profile', f'steady:{critical_rpm}:6s',
+                     '--seed', '3', '--can-log', str(log)]) == 0
+    ingest = {'source': 'auto', 'path': str(log), 'replay_rate': 1.0, 'publish_clock': True,
+              **ingest_parameters(channel_map_for(load_config(RIG)))}
+    params = tmp_path / 'ingest.yaml'
+    params.write_text(yaml.safe_dump({'/**/ingest_node': {'ros__parameters': ingest}}))
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'rotor_monitor.cli', 'up', '--config', RIG, '--namespace',
+         '/cell4', '--ingest', '--use-sim-time', '--duration', '40', '--params-file',
+         str(write_params(tmp_path)), '--params-file', str(params)],
+        cwd=ROOT, env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True)
+    try:
+        late = Listener(ros, 'cell4_screen', {
+            messages.TOPIC_ALARMS: (DiagnosticArray, messages.ALARM_QOS),
+            messages.TOPIC_OVERALL: (DiagnosticArray, messages.OVERALL_QOS)},
+            namespace='/cell4')
+
+        def warned_at_the_critical():
+            for msg in late.got['alarms']:
+                status = messages.decode_alarms(msg)[1][0]
+                if status.level == WARN and f'{critical_rpm:.0f} rpm' in status.message:
+                    return True
+            return False
+
+        assert spin_until(ros, warned_at_the_critical, timeout_s=35.0), \
+            [messages.decode_alarms(m)[1][0].message for m in late.got['alarms'][-3:]]
+        assert spin_until(ros, lambda: late.got['vibration/overall'], timeout_s=20.0), \
+            'no overall levels from the ingested vibration'
+        levels = messages.decode_overall(late.got['vibration/overall'][-1])
+        assert levels, 'empty overall levels'
+    finally:
+        proc.terminate()
+        out, _ = proc.communicate(timeout=20)
+    assert 'Traceback' not in out, out
+
+
 def write_params(tmp_path):
     """Write a small parameters file (both nodes) and return its path."""
     path = tmp_path / 'params.yaml'
