@@ -330,7 +330,16 @@ class CriticalSpeedMonitor:
         if was_stale:
             self.rate.reset()
         self.rate.append(stamp_ns, rpm)
+        crossing_known = not was_stale
         for i in self._candidates(rpm, was_stale):
+            band = self._bands[i]
+            if band.entry_ns is None:
+                critical = band.critical.rpm
+                # Outside its margin and not passed since the last sample: _step would
+                # change nothing (the common case, so it is not called).
+                if abs(separation_pct(rpm, critical)) > band.margin_pct and not (
+                        crossing_known and (self._last_rpm - critical) * (rpm - critical) < 0):
+                    continue
             events.extend(self._step(i, stamp_ns, rpm, was_stale))
         self._last_ns, self._last_rpm = stamp_ns, rpm
         if self.level != before:
@@ -555,6 +564,8 @@ class ModelDriftMonitor:
         self._alarms = {}
         self._last = {}
         self._history = {}
+        # The mode alarms change only in update(): their worst level is kept, not re-scanned.
+        self._level = OK
 
     def update(self, stamp_ns, peaks_hz, modes, order_hz):
         """
@@ -591,6 +602,7 @@ class ModelDriftMonitor:
             if alarm.level != before:
                 events.append(AlarmEvent(stamp_ns, self.SOURCE, alarm.level, 'level',
                                          self._describe(int(index))))
+        self._level = WARN if any(a.level > OK for a in self._alarms.values()) else OK
         return events
 
     def _describe(self, index):
@@ -602,7 +614,7 @@ class ModelDriftMonitor:
     @property
     def level(self):
         """WARN while any mode has drifted, else OK."""
-        return WARN if any(a.level > OK for a in self._alarms.values()) else OK
+        return self._level
 
     def status(self):
         """Return the 'model_drift' AlarmStatus naming every drifted mode and its error."""
@@ -673,6 +685,7 @@ class SensorHealthMonitor:
         self._speed_ns = None
         self._speed_problem_ns = None
         self._now_ns = None
+        self._sources = {}
 
     def check_block(self, block):
         """Return the BlockCheck of a VibrationBlock and count its problems."""
@@ -762,9 +775,14 @@ class SensorHealthMonitor:
         """Return [(source, level)] of :meth:`statuses` without building the statuses."""
         out = [('sensor_health/speed', self._level(self._speed_ns, self._speed_problem_ns))]
         empty = {'last_ns': None, 'problem_ns': None}
+        sources = self._sources
         for name in channels or tuple(self._channels):
             ch = self._channels.get(name, empty)
-            out.append((f'sensor_health/{name}', self._level(ch['last_ns'], ch['problem_ns'])))
+            source = sources.get(name)
+            if source is None:
+                # Called on every comparator output: the source names are formatted once.
+                source = sources[name] = f'sensor_health/{name}'
+            out.append((source, self._level(ch['last_ns'], ch['problem_ns'])))
         return out
 
     def speed_status(self):

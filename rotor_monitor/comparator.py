@@ -125,7 +125,9 @@ class Comparator:
         self.first_out = FirstOut()
         self.levels = {}
         self.prediction = None
+        self._tracked_orders = None
         self.channels = ()
+        self._level_alarms = []
         self.log = deque(maxlen=1000)
         self._analyzer = None
         # 1x phase is against the tach angle where the JointState carries one.
@@ -141,6 +143,7 @@ class Comparator:
     def on_prediction(self, prediction):
         """Use a new Prediction (critical speeds, Campbell) from now on."""
         self.prediction = prediction
+        self._tracked_orders = None
         self.critical.set_critical_speeds(prediction.critical_speeds)
         self.drift = ModelDriftMonitor(self.config.drift)  # matches of the old modes are void
         return self._finish(ComparatorOutput())
@@ -207,13 +210,19 @@ class Comparator:
             if name not in self.levels:
                 self.levels[name] = VibrationLevelMonitor(
                     name, self.config.level, self.config.passing_multiplier)
+        # (source, alarm) of the current channels in statuses() order, read on every output.
+        self._level_alarms = [(self.levels[name].source, self.levels[name].alarm)
+                              for name in self.channels]
 
     def _orders(self):
-        """Orders tracked: 1x, the prediction's order lines, the configured extras."""
-        orders = {1.0, *self.config.orders}
-        if self.prediction is not None:
-            orders.update(float(o) for o in self.prediction.campbell.orders)
-        return np.array(sorted(orders))
+        """Orders tracked (n_orders,): 1x, the prediction's order lines, the configured extras."""
+        if self._tracked_orders is None:
+            orders = {1.0, *self.config.orders}
+            if self.prediction is not None:
+                orders.update(float(o) for o in self.prediction.campbell.orders)
+            self._tracked_orders = np.array(sorted(orders))
+            self._tracked_orders.setflags(write=False)
+        return self._tracked_orders
 
     def _analyse(self, frame, fs, out):
         """Overall levels, order tracks, peaks and alarms of one spectrum segment."""
@@ -265,8 +274,7 @@ class Comparator:
     def _sources(self):
         """Return [(source, level)] of every alarm source in statuses() order, no formatting."""
         pairs = [(self.critical.SOURCE, self.critical.level)]
-        pairs += [(self.levels[name].source, self.levels[name].alarm.level)
-                  for name in self.channels if name in self.levels]
+        pairs += [(source, alarm.level) for source, alarm in self._level_alarms]
         pairs.append((self.drift.SOURCE, self.drift.level))
         pairs += self.health.levels(self.channels)
         return pairs

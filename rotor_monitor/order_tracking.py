@@ -144,6 +144,7 @@ class ShaftAngle:
         self.size = 0
         self.restarts = 0
         self.phase_reference = 'integrated'
+        self._last = None
 
     def reset(self):
         """Forget every sample (the next one starts a new angle reference)."""
@@ -167,9 +168,11 @@ class ShaftAngle:
         Samples not later than the last one are ignored (returns False).
         """
         restarted = False
-        if self.size and stamp_ns <= self.t[self.size - 1]:
+        # The newest sample as Python scalars: numpy scalar indexing per call costs more.
+        last_t, last_omega, last_angle = self._last if self.size else (None, None, None)
+        if self.size and stamp_ns <= last_t:
             return False
-        if self.size and stamp_ns - self.t[self.size - 1] > self.max_gap_ns:
+        if self.size and stamp_ns - last_t > self.max_gap_ns:
             self.reset()
             self.restarts += 1
         if self.size == self.t.size:
@@ -180,9 +183,8 @@ class ShaftAngle:
             angle = float(position) if measured else 0.0
             self.phase_reference = 'tach' if measured else 'integrated'
         else:
-            last = self.size - 1
-            dt = (stamp_ns - self.t[last]) / NS
-            angle = self.angle[last] + 0.5 * (omega + self.omega[last]) * dt
+            dt = (stamp_ns - last_t) / NS
+            angle = last_angle + 0.5 * (omega + last_omega) * dt
             if measured:
                 if self.phase_reference != 'tach':
                     # First angle reading: move the whole record onto the key phasor.
@@ -193,6 +195,8 @@ class ShaftAngle:
                 angle = position + TWO_PI * round((angle - position) / TWO_PI)
         i = self.size
         self.t[i], self.omega[i], self.angle[i] = stamp_ns, omega, angle
+        # Read back: the stored (int64, float64) values are what angle_at uses.
+        self._last = (int(self.t[i]), float(self.omega[i]), float(self.angle[i]))
         self.size += 1
         return restarted
 
@@ -217,7 +221,7 @@ class ShaftAngle:
         times_ns = np.asarray(times_ns)
         if self.size < 2:
             return a[0] + w[0] * (times_ns - t[0]) / NS
-        k = np.clip(np.searchsorted(t, times_ns, side='right') - 1, 0, self.size - 2)
+        k = np.clip(self._interval(times_ns) - 1, 0, self.size - 2)
         h = (t[k + 1] - t[k]) / NS
         s = np.clip((times_ns - t[k]) / NS / h, 0.0, 1.0)
         a0, a1, hw0, hw1 = a[k], a[k + 1], h * w[k], h * w[k + 1]
@@ -229,6 +233,24 @@ class ShaftAngle:
             theta = theta + np.where(times_ns > t[-1], w[-1] * (times_ns - t[-1]) / NS, 0.0) + \
                 np.where(times_ns < t[0], w[0] * (times_ns - t[0]) / NS, 0.0)
         return theta
+
+    def _interval(self, times_ns):
+        """
+        Return searchsorted(t, times_ns, side='right') (n,) over the kept samples.
+
+        Searched only among the samples around [min, max] of ``times_ns``: the
+        whole record (up to ``capacity`` samples) is mostly far older.
+        """
+        t = self.t[:self.size]
+        low, high = np.min(times_ns), np.max(times_ns)
+        if math.isfinite(low) and math.isfinite(high):
+            # Integer keys (a float key converts the whole int64 record), one sample of
+            # slack for float rounding, then checked as searchsorted compares.
+            first = max(int(np.searchsorted(t, math.floor(low), side='right')) - 2, 0)
+            last = min(int(np.searchsorted(t, math.floor(high), side='right')) + 1, t.size)
+            if (first == 0 or t[first - 1] <= low) and (last == t.size or t[last] > high):
+                return np.searchsorted(t[first:last], times_ns, side='right') + first
+        return np.searchsorted(t, times_ns, side='right')
 
     def omega_at(self, times_ns):
         """Return the shaft speed (rad/s) at ``times_ns``, linear between samples."""
@@ -619,23 +641,42 @@ class OrderTrackStore:
         unknown names are ignored; ``valid`` (n_columns,) bool drops the
         columns of a sensor with bad data at that time.
         """
-        i = int(self.bins.index(point.speed_rpm))
-        if i < 0:
-            self.outside += 1
+        self.add_points([point], channels, None if valid is None else np.asarray(valid)[None, :])
+
+    def add_points(self, points, channels=None, valid=None):
+        """
+        Add OrderPoints ``points`` (list) at once, as :meth:`add` one by one.
+
+        ``channels`` as in :meth:`add`; ``valid`` (n_points, n_columns) bool
+        or None. The sums are accumulated in the points' order (np.add.at),
+        so they equal those of :meth:`add`.
+        """
+        if not points:
             return
         names = self.channels if channels is None else tuple(channels)
-        columns = [(k, self.channels.index(n)) for k, n in enumerate(names)
-                   if n in self.channels and (valid is None or valid[k])]
-        if not columns:
+        columns = [(k, self.channels.index(n)) for k, n in enumerate(names) if n in self.channels]
+        bins = np.array([self.bins.index(float(p.speed_rpm)) for p in points], np.int64)
+        inside = bins >= 0
+        self.outside += int(np.count_nonzero(~inside))
+        if not columns or not inside.any():
             return
         src, dst = (np.array(c) for c in zip(*columns))
-        d = DIRECTIONS.index(point.direction)
-        amplitude = point.amplitude[:, src]
-        self.count[d, i, dst] += 1
-        self.rpm_sum[d, i, dst] += point.speed_rpm
-        self.vector_sum[d, i][:, dst] += amplitude
-        self.modulus_sum[d, i][:, dst] += np.abs(amplitude)
-        self.phase_references.add(point.phase_reference)
+        keep = np.ones((len(points), src.size), bool) if valid is None \
+            else np.asarray(valid, bool)[:, src]
+        keep &= inside[:, None]
+        d = np.array([DIRECTIONS.index(p.direction) for p in points])[:, None]
+        i = bins[:, None]
+        amplitude = np.where(keep[:, None, :],
+                             np.stack([p.amplitude[:, src] for p in points]), 0.0)
+        rpm = np.array([p.speed_rpm for p in points], np.float64)[:, None]
+        np.add.at(self.count, (d, i, dst[None, :]), keep.astype(np.int64))
+        np.add.at(self.rpm_sum, (d, i, dst[None, :]), np.where(keep, rpm, 0.0))
+        index = (d[:, :, None], i[:, :, None], np.arange(self.orders.size)[None, :, None],
+                 dst[None, None, :])
+        np.add.at(self.vector_sum, index, amplitude)
+        np.add.at(self.modulus_sum, index, np.abs(amplitude))
+        self.phase_references.update(p.phase_reference for k, p in enumerate(points)
+                                     if keep[k].any())
 
     def track(self, order, channel, directions=DIRECTIONS):
         """

@@ -51,6 +51,7 @@ from tqdm import tqdm
 NS = 1_000_000_000
 MAX_EVENTS = 20000
 MAX_INTERVALS = 500
+SPEED_BATCH = 4096
 HEALTH_KEYS = ('nonfinite_blocks', 'clipped_blocks', 'flat_blocks')
 
 
@@ -120,6 +121,32 @@ class DecimatedSeries:
         self.t[self.size] = stamp_ns
         self.values[self.size] = values
         self.size += 1
+
+    def extend(self, stamps_ns, values):
+        """
+        Append rows ``stamps_ns`` (n,) int64, ``values`` (n, width): as n calls of :meth:`append`.
+
+        The rows each stride keeps are picked by slicing, not one call per row.
+        """
+        n, i = len(stamps_ns), 0
+        while i < n:
+            first = i + (-self._seen) % self.stride
+            if first >= n:
+                break
+            if self.size == self.t.size:
+                # The kept row that finds the buffer full: compact, then store it (as append).
+                self._seen += first - i
+                self.append(stamps_ns[first], values[first])
+                i = first + 1
+                continue
+            picks = np.arange(first, n, self.stride)[:self.t.size - self.size]
+            self.t[self.size:self.size + picks.size] = stamps_ns[picks]
+            self.values[self.size:self.size + picks.size] = values[picks]
+            self.size += picks.size
+            last = int(picks[-1]) + 1
+            self._seen += last - i
+            i = last
+        self._seen += n - i
 
     def rows(self):
         """Return (t_ns (k,), values (k, width))."""
@@ -362,6 +389,8 @@ class _Replay:
         self._next_block_ns = None
         self._last_speed = None
         self._speed_range = [math.inf, -math.inf]
+        self._speed_rows = ([], [])
+        self._speed_tail = None
         self.view = None
         self._rerun_next_ns = None
 
@@ -403,17 +432,39 @@ class _Replay:
         if names and (not ref or ref in names):
             rpm = float(sample.velocity_rad_s[names.index(ref) if ref else 0]) * RPM_PER_RAD_S
             if math.isfinite(rpm):
-                if self._last_speed is not None and \
-                        0 < sample.stamp_ns - self._last_speed[0] <= stale_ns:
-                    i = int(self.speed_bins.index(self._last_speed[1]))
-                    if i >= 0:
-                        self.time_at_speed[i] += (sample.stamp_ns - self._last_speed[0]) / NS
                 self._last_speed = (sample.stamp_ns, rpm)
-                self._speed_range = [min(self._speed_range[0], rpm),
-                                     max(self._speed_range[1], rpm)]
-                self.speed.append(sample.stamp_ns, [rpm])
+                self._speed_rows[0].append(sample.stamp_ns)
+                self._speed_rows[1].append(rpm)
+                if len(self._speed_rows[0]) >= SPEED_BATCH:
+                    self._flush_speed()
         c.speed_last_ns = sample.stamp_ns
         self._rerun(sample, out)
+
+    def _flush_speed(self):
+        """
+        Add the buffered reference speeds to the time at speed, speed range and history.
+
+        In batches (np.bincount) rather than per sample; the time between two
+        samples no more than the stale timeout apart counts at the first one's speed.
+        """
+        stamps, rpms = self._speed_rows
+        if not stamps:
+            return
+        t, rpm = np.array(stamps, np.int64), np.array(rpms)
+        self._speed_rows = ([], [])
+        previous = self._speed_tail
+        self._speed_tail = (int(t[-1]), float(rpm[-1]))
+        prev_t = np.concatenate([[previous[0] if previous else t[0]], t[:-1]])
+        prev_rpm = np.concatenate([[previous[1] if previous else math.nan], rpm[:-1]])
+        dt_ns = t - prev_t
+        stale_ns = self.settings.comparator.critical.stale_timeout_s * NS
+        bins = self.speed_bins.index(prev_rpm)
+        use = (dt_ns > 0) & (dt_ns <= stale_ns) & (bins >= 0)
+        self.time_at_speed += np.bincount(bins[use], weights=dt_ns[use] / NS,
+                                          minlength=self.speed_bins.count)
+        self._speed_range = [min(self._speed_range[0], float(rpm.min())),
+                             max(self._speed_range[1], float(rpm.max()))]
+        self.speed.extend(t, rpm[:, None])
 
     def on_vibration(self, block):
         """Feed one VibrationBlock to the comparator, order tracker, cascade and coverage."""
@@ -434,6 +485,9 @@ class _Replay:
         self._sensor_problems(block, end_ns)
         if tuple(block.channels) != self.channels:
             self._channels(block.channels)
+        # Offline no latency to keep: a speed sample resamples only what a whole block
+        # left uncovered (half as many calls, each of mostly fixed cost).
+        self.tracker.min_chunk = max(self.tracker.min_chunk, block.samples.shape[0])
         self._points(self.tracker.on_vibration(block))
         for frame, overall in zip(out.spectra, out.overall):
             rpm = overall[0].speed_rpm if overall else math.nan
@@ -480,8 +534,10 @@ class _Replay:
         """Add the order tracker's points and spectra to the bounded stores."""
         if self.store is None:
             return
-        for point in tracked.points:
-            self.store.add(point, self.tracker.channels, self._valid(point))
+        if tracked.points:
+            valid = None if not self.coverage.sensor_problems else \
+                np.array([self._valid(point) for point in tracked.points])
+            self.store.add_points(tracked.points, self.tracker.channels, valid)
         for spectrum in tracked.spectra:
             self.order_map.add(spectrum, self.tracker.channels)
 
@@ -515,6 +571,7 @@ class _Replay:
     # -- results ----------------------------------------------------------
     def result(self, provenance, counters, wall_s):
         """Identify resonances, pair them with the predictions, return the ReplayResult."""
+        self._flush_speed()
         store = self.store or OrderTrackStore(self.orders, (), self.speed_bins)
         resonances = identify(store, self.settings.resonance)
         campbell = self.prediction.campbell
