@@ -108,6 +108,8 @@ class ComparatorNode(Node):
 
     def __init__(self, **kwargs):
         """Declare parameters, create publishers and subscriptions."""
+        # destroy_node() may run on a node whose parameters were refused half-way
+        self.view = None
         super().__init__('comparator_node', **kwargs)
         # -- parameters ----------------------------------------------------
         p = {name: self.declare_parameter(name, default, _descriptor(default, text, bounds)).value
@@ -115,7 +117,7 @@ class ComparatorNode(Node):
         self.comparator = Comparator(comparator_config(p))
         sinks = RerunSinks(p['rerun_spawn'], p['rerun_serve_grpc'], p['rerun_grpc_port'],
                            p['rerun_save_path'])
-        self.view, self.dashboard_error = None, ''
+        self.dashboard_error = ''
         if sinks.enabled:
             try:
                 self.view = RerunView(sinks, recording_id=self.get_fully_qualified_name())
