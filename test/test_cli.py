@@ -56,3 +56,12 @@ def test_validate_prints_a_summary(capsys):
     assert main(['validate', EXAMPLE]) == 0
     out = capsys.readouterr().out
     assert 'OK' in out and 'DOF 240' in out and 'engine_block' in out
+
+
+def test_bad_counts_and_ranges_are_refused(capsys):
+    """A mode count below 1 or an empty speed range is an error, not a silent default."""
+    with pytest.raises(SystemExit) as err:
+        main(['modes', EXAMPLE, '--count', '0'])
+    assert err.value.code == 2 and 'must be at least 1' in capsys.readouterr().err
+    assert main(['campbell', EXAMPLE, '--speeds', '5000:1000:9']) == 2
+    assert 'MAX > MIN' in capsys.readouterr().err

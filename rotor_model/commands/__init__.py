@@ -1,4 +1,5 @@
 """Subcommands of the ``rotor-model`` CLI and the helpers they share."""
+import argparse
 import json
 import math
 import sys
@@ -17,7 +18,18 @@ def load_model(path, extra_stations=()):
     return build_model(load_config(path), extra_stations)
 
 
-def parse_range(text, name, integer_count=True):
+def positive_int(text):
+    """Argparse type: an integer >= 1 (a mode count, say)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'{value} must be at least 1')
+    return value
+
+
+def parse_range(text, name):
     """Parse ``MIN:MAX:COUNT`` into (min, max, count); errors name the option."""
     parts = text.split(':')
     try:

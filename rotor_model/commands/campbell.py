@@ -4,8 +4,8 @@ import sys
 import numpy as np
 
 from rotor_model.campbell import campbell, default_speeds
-from rotor_model.commands import load_model, parse_floats, parse_range, print_json, \
-    RPM_PER_RAD_S
+from rotor_model.commands import load_model, parse_floats, parse_range, positive_int, \
+    print_json, RPM_PER_RAD_S
 from rotor_model.commands.critical_speeds import print_critical_table
 
 
@@ -15,7 +15,8 @@ def register(sub):
     p.add_argument('config', help='rig YAML file')
     p.add_argument('--speeds', help='MIN:MAX:COUNT in rpm (default 0 to 1.25 x max operating)')
     p.add_argument('--orders', help='comma-separated orders (default from the config)')
-    p.add_argument('--count', type=int, default=12, help='modes to track (default 12)')
+    p.add_argument('--count', type=positive_int, default=12,
+                   help='modes to track (default 12)')
     p.add_argument('--json', action='store_true', help='print one JSON document')
     p.add_argument('--plot', metavar='FILE.png', help='write the Campbell diagram')
     p.set_defaults(func=run)
@@ -44,7 +45,7 @@ def compute(args):
     else:
         speeds = default_speeds(model.config)
     orders = parse_floats(args.orders, '--orders') if args.orders else None
-    return model, campbell(model, speeds, max(1, args.count), orders,
+    return model, campbell(model, speeds, args.count, orders,
                            progress=progress_bar('campbell'))
 
 

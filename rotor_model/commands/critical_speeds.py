@@ -1,13 +1,14 @@
 """``rotor-model critical-speeds CONFIG [--json]``."""
 from rotor_model.campbell import campbell
-from rotor_model.commands import fmt_af, format_table, load_model, print_json
+from rotor_model.commands import fmt_af, format_table, load_model, positive_int, print_json
 
 
 def register(sub):
     """Add the ``critical-speeds`` subcommand."""
     p = sub.add_parser('critical-speeds', help='critical speeds with API 684 margins')
     p.add_argument('config', help='rig YAML file')
-    p.add_argument('--count', type=int, default=12, help='modes to track (default 12)')
+    p.add_argument('--count', type=positive_int, default=12,
+                   help='modes to track (default 12)')
     p.add_argument('--json', action='store_true', help='print one JSON document')
     p.set_defaults(func=run)
 
@@ -33,7 +34,7 @@ def print_critical_table(result):
 def run(args):
     """Compute and print the critical speeds."""
     model = load_model(args.config)
-    result = campbell(model, count=max(1, args.count))
+    result = campbell(model, count=args.count)
     if args.json:
         print_json({'critical_speeds': [c.as_dict() for c in result.critical_speeds]})
         return 0

@@ -1,6 +1,6 @@
 """``rotor-model modes CONFIG [--speed RPM] [--count N] [--json]``."""
-from rotor_model.commands import format_table, load_model, mode_record, print_json, \
-    RPM_PER_RAD_S
+from rotor_model.commands import format_table, load_model, mode_record, positive_int, \
+    print_json, RPM_PER_RAD_S
 from rotor_model.modal import modes
 
 
@@ -9,7 +9,8 @@ def register(sub):
     p = sub.add_parser('modes', help='natural frequencies and mode types at one speed')
     p.add_argument('config', help='rig YAML file')
     p.add_argument('--speed', type=float, default=0.0, help='reference speed, rpm (default 0)')
-    p.add_argument('--count', type=int, default=12, help='number of lowest modes (default 12)')
+    p.add_argument('--count', type=positive_int, default=12,
+                   help='number of lowest modes (default 12)')
     p.add_argument('--json', action='store_true', help='print one JSON document')
     p.set_defaults(func=run)
 
@@ -17,7 +18,7 @@ def register(sub):
 def run(args):
     """Solve and print the modes."""
     model = load_model(args.config)
-    result = modes(model, args.speed / RPM_PER_RAD_S, max(1, args.count))
+    result = modes(model, args.speed / RPM_PER_RAD_S, args.count)
     if args.json:
         print_json({'speed_rpm': args.speed, 'modes': [mode_record(m) for m in result]})
         return 0

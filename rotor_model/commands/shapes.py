@@ -1,6 +1,6 @@
 """``rotor-model shapes CONFIG [--speed RPM] [--count N] [--family F] --plot FILE.png``."""
-from rotor_model.commands import format_table, load_model, mode_record, print_json, \
-    RPM_PER_RAD_S
+from rotor_model.commands import format_table, load_model, mode_record, positive_int, \
+    print_json, RPM_PER_RAD_S
 from rotor_model.modal import modes
 from rotor_model.results import FAMILIES
 from rotor_model.shape_plot import dominant_part, plot_mode_shapes
@@ -11,7 +11,8 @@ def register(sub):
     p = sub.add_parser('shapes', help='mode shapes along the driveline (fig. 21)')
     p.add_argument('config', help='rig YAML file')
     p.add_argument('--speed', type=float, default=0.0, help='reference speed, rpm (default 0)')
-    p.add_argument('--count', type=int, default=6, help='elastic modes to draw (default 6)')
+    p.add_argument('--count', type=positive_int, default=6,
+                   help='elastic modes to draw (default 6)')
     p.add_argument('--family', choices=[f for f in FAMILIES if f != 'rigid'],
                    help='draw only modes of this family')
     p.add_argument('--plot', metavar='FILE.png', required=True, help='PNG to write')

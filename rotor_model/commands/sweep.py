@@ -1,7 +1,8 @@
 """``rotor-model sweep CONFIG --param PATH --values 0.25:4:9 [--json] [--plot FILE.png]``."""
 import numpy as np
 from rotor_model import studies
-from rotor_model.commands import format_table, parse_range, print_json, RPM_PER_RAD_S
+from rotor_model.commands import format_table, parse_range, positive_int, print_json, \
+    RPM_PER_RAD_S
 from rotor_model.commands.campbell import progress_bar
 from rotor_model.errors import RotorModelError
 
@@ -18,7 +19,8 @@ def register(sub):
     p.add_argument('--spacing', choices=('linear', 'log'), default='linear',
                    help='spacing of MIN:MAX:COUNT (default linear; log suits scale factors)')
     p.add_argument('--speed', type=float, default=0.0, help='reference speed, rpm (default 0)')
-    p.add_argument('--count', type=int, default=10, help='elastic modes tracked (default 10)')
+    p.add_argument('--count', type=positive_int, default=10,
+                   help='elastic modes tracked (default 10)')
     p.add_argument('--json', action='store_true', help='print one JSON document')
     p.add_argument('--plot', metavar='FILE.png', help='write frequency against parameter')
     p.set_defaults(func=run)
@@ -93,10 +95,9 @@ def run(args):
     document = studies.load_document(args.config)
     values = parse_values(args.values, args.spacing)
     speed = args.speed / RPM_PER_RAD_S
-    count = max(1, args.count)
-    result = studies.sweep(document, args.param, values, speed, count,
+    result = studies.sweep(document, args.param, values, speed, args.count,
                            progress=progress_bar('sweep'))
-    _, table = studies.sensitivities(document, [args.param], speed, count)
+    _, table = studies.sensitivities(document, [args.param], speed, args.count)
     if args.plot:
         plot_sweep(result, args.plot, document.get('rig', ''))
     if args.json:
