@@ -109,13 +109,12 @@ def _whirl(model, shape, lateral_share):
     """Forward/backward from the orbit sense of the lateral shaft DOF about +x."""
     if lateral_share < 0.1:
         return 'none'
-    names = model.family_of_dof
     nshaft = 6 * model.n_shaft_nodes
     v = shape[0:nshaft:6]
     w = shape[2:nshaft:6]
     sense = np.sum(np.imag(v * np.conj(w)))
     size = np.sum(np.abs(v) ** 2 + np.abs(w) ** 2)
-    if size <= 0 or names.size == 0 or abs(sense) < _WHIRL_THRESHOLD * size:
+    if size <= 0 or abs(sense) < _WHIRL_THRESHOLD * size:
         return 'none'
     return 'forward' if sense > 0 else 'backward'
 
