@@ -6,12 +6,14 @@ angle; 2 and 10 minutes, 600 -> 6000 rpm through SDOF resonances at 1x and
 2x) into a temporary directory, then replays each in a fresh process
 through :func:`rotor_monitor.replay.replay` (no report, no .rrd) and prints
 
-* the replay speed as a multiple of real time (target >= 100x) and, as
-  same-run baselines, the speed of only reading the bag through BagSource
-  and of reading it into the bare Comparator core (the live node's DSP and
-  alarm logic, which the replay must run unchanged);
-* the peak RSS of each replay and the ratio 10-min / 2-min (memory
-  independent of bag length: ratio close to 1).
+* the replay speed as a multiple of real time (target >= 100x), timed from
+  the call (a fresh interpreter's imports, about 1 s, are printed apart),
+  with the order tracking in its second process (the default) and in one
+  process; as same-run baselines, the speed of only reading the bag through
+  BagSource and of reading it into the bare Comparator core (the live
+  node's DSP and alarm logic, which the replay runs unchanged);
+* the peak RSS of the replay's main and order-tracking processes and the
+  ratio 10-min / 2-min (memory independent of bag length: close to 1).
 
 Run: ``.venv/bin/python bench/replay_speed.py [--minutes 10] [--keep DIR]``.
 """
@@ -36,6 +38,7 @@ CHANNELS = ('pb_y', 'pb_z', 'block_y', 'block_z')
 START_NS = 1_767_225_600 * 1_000_000_000
 BLOCK = 4096
 CONFIG = os.path.join(ROOT, 'config', 'example_rig.yaml')
+MODES = ('read', 'comparator', 'replay', 'replay_one_process')
 
 
 def write_bag(path, minutes, seed=0):
@@ -79,15 +82,17 @@ def write_bag(path, minutes, seed=0):
 
 def child(bag, mode):
     """Replay (or only read) ``bag`` in this process; print one JSON line with time and RSS."""
+    t0 = time.perf_counter()
+    from rotor_monitor.comparator import Comparator
+    from rotor_monitor.prediction import compute_prediction
+    from rotor_monitor.records import SpeedSample
+    from rotor_monitor.replay import replay, ReplaySettings
     from rotor_monitor.sources import BagSource
+    imports_s = time.perf_counter() - t0
     if mode == 'comparator':
-        from rotor_monitor.comparator import Comparator
-        from rotor_monitor.prediction import compute_prediction
-        from rotor_monitor.records import SpeedSample
         comparator = Comparator()
         comparator.on_prediction(compute_prediction(CONFIG))
     start = time.perf_counter()
-    span = None
     if mode == 'read':
         items = sum(1 for _ in BagSource(bag, rate=0.0))
     elif mode == 'comparator':
@@ -99,13 +104,13 @@ def child(bag, mode):
             else:
                 comparator.on_vibration(item)
     else:
-        from rotor_monitor.replay import replay, ReplaySettings
-        result = replay(bag, CONFIG, ReplaySettings(progress=False))
+        result = replay(bag, CONFIG, ReplaySettings(progress=False, parallel=mode == 'replay'))
         items = result.coverage.blocks + result.coverage.speed_samples
-        span = result.duration_s
     wall = time.perf_counter() - start
-    print(json.dumps({'wall_s': wall, 'items': items, 'span_s': span,
-                      'maxrss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+    print(json.dumps({
+        'wall_s': wall, 'imports_s': imports_s, 'items': items,
+        'maxrss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        'children_maxrss_mb': resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0}))
 
 
 def run_child(bag, mode):
@@ -135,19 +140,26 @@ def main():
             write_bag(bag, minutes)
             print(f'wrote {bag} ({minutes:g} min, {len(CHANNELS)} ch, {FS:g} Hz) in '
                   f'{time.perf_counter() - t0:.0f} s', file=sys.stderr)
-        results[label] = (minutes, run_child(bag, 'read'), run_child(bag, 'comparator'),
-                          run_child(bag, 'replay'))
-    for label, (minutes, read, core, rep) in results.items():
+        results[label] = (minutes, {mode: run_child(bag, mode) for mode in MODES})
+    for label, (minutes, runs) in results.items():
         data_s = 60.0 * minutes
-        print(f'{minutes:>4g} min bag: replay {rep["wall_s"]:6.1f} s = '
-              f'{data_s / rep["wall_s"]:6.1f}x real time (target >= 100x); baselines: '
-              f'bag read only {data_s / read["wall_s"]:6.1f}x, read + comparator core only '
-              f'{data_s / core["wall_s"]:6.1f}x; replay / comparator core '
-              f'{rep["wall_s"] / core["wall_s"]:.2f}; peak RSS {rep["maxrss_mb"]:.0f} MB '
-              f'(read only {read["maxrss_mb"]:.0f} MB)')
-    short, long_ = results['short'][3], results['long'][3]
+        rep, single = runs['replay'], runs['replay_one_process']
+        print(f'{minutes:>4g} min bag: replay {rep["wall_s"]:5.1f} s = '
+              f'{data_s / rep["wall_s"]:6.1f}x real time (target >= 100x; order tracking in a '
+              f'second process); with a fresh process\'s imports ({rep["imports_s"]:.1f} s) '
+              f'{data_s / (rep["wall_s"] + rep["imports_s"]):6.1f}x; in one process '
+              f'{data_s / single["wall_s"]:6.1f}x')
+        print(f'{"":>14}baselines: bag read only {data_s / runs["read"]["wall_s"]:6.1f}x, '
+              f'read + comparator core only {data_s / runs["comparator"]["wall_s"]:6.1f}x; '
+              f'replay / comparator core {rep["wall_s"] / runs["comparator"]["wall_s"]:.2f}; '
+              f'peak RSS {rep["maxrss_mb"]:.0f} MB + {rep["children_maxrss_mb"]:.0f} MB '
+              f'order process (one process {single["maxrss_mb"]:.0f} MB, read only '
+              f'{runs["read"]["maxrss_mb"]:.0f} MB)')
+    short, long_ = results['short'][1]['replay'], results['long'][1]['replay']
     print(f'peak RSS ratio {args.minutes:g} min / {args.short_minutes:g} min: '
-          f'{long_["maxrss_mb"] / short["maxrss_mb"]:.2f} (1.0 = independent of bag length)')
+          f'{long_["maxrss_mb"] / short["maxrss_mb"]:.2f} main, '
+          f'{long_["children_maxrss_mb"] / short["children_maxrss_mb"]:.2f} order process '
+          '(1.0 = independent of bag length)')
     if not args.keep:
         shutil.rmtree(workdir, ignore_errors=True)
     return 0

@@ -3,6 +3,7 @@
   ros__parameters:
     reference_shaft: ''          # JointState name of the reference shaft ('' = first entry)
     orders: [0.0]                # extra orders to track besides 1x and the prediction's (0 = none)
+    order_tracks: true           # order amplitudes per segment (1x, dashboard); no alarm uses them
     # Spectra (Welch): segment, overlap, window, averaged segments; overall-level band (ISO 20816).
     nperseg: 4096
     overlap: 0.5

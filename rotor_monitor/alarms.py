@@ -104,6 +104,7 @@ class AlertDangerAlarm:
         self.config = config
         self._alert = _Threshold()
         self._danger = _Threshold()
+        self._delays_ns = (int(config.on_delay_s * NS), int(config.off_delay_s * NS))
 
     @property
     def level(self):
@@ -115,7 +116,7 @@ class AlertDangerAlarm:
         if not math.isfinite(value):
             return self.level
         c = self.config
-        on_ns, off_ns = int(c.on_delay_s * NS), int(c.off_delay_s * NS)
+        on_ns, off_ns = self._delays_ns
         for threshold, setpoint in ((self._alert, c.alert), (self._danger, c.danger)):
             setpoint *= multiplier
             threshold.update(value >= setpoint, value < setpoint * (1.0 - c.hysteresis),
@@ -286,6 +287,8 @@ class CriticalSpeedMonitor:
         self._last_rpm = math.nan
         self._stale = True
         self.rate = SpeedRate()
+        self._dwell_ns = config.dwell_time_s * NS
+        self._max_inside_ns = config.max_inside_time_s * NS
         self.implausible = 0
         self.last_event = ''
 
@@ -330,17 +333,30 @@ class CriticalSpeedMonitor:
         if was_stale:
             self.rate.reset()
         self.rate.append(stamp_ns, rpm)
-        crossing_known = not was_stale
+        cfg = self.config
+        # One rate for every band of this step; NaN (no rate yet) counts as steady: the safe side.
+        steady = not abs(self.rate.rpm_s) >= cfg.steady_rate_rpm_s
+        last_rpm = self._last_rpm
         for i in self._candidates(rpm, was_stale):
             band = self._bands[i]
+            critical = band.critical.rpm
+            offset_pct = separation_pct(rpm, critical)
             if band.entry_ns is None:
-                critical = band.critical.rpm
-                # Outside its margin and not passed since the last sample: _step would
-                # change nothing (the common case, so it is not called).
-                if abs(separation_pct(rpm, critical)) > band.margin_pct and not (
-                        crossing_known and (self._last_rpm - critical) * (rpm - critical) < 0):
+                # Outside its margin and not passed since the last sample: nothing changes
+                # (the common case, so it is not stepped).
+                if abs(offset_pct) > band.margin_pct and not (
+                        not was_stale and (last_rpm - critical) * (rpm - critical) < 0):
                     continue
-            events.extend(self._step(i, stamp_ns, rpm, was_stale))
+                events.extend(self._outside(i, stamp_ns, rpm, offset_pct, was_stale))
+            elif abs(offset_pct) <= band.margin_pct + cfg.hysteresis_pct:
+                band.outside_since_ns = None
+                if steady:
+                    band.steady_ns += stamp_ns - self._last_ns
+                if not band.tripped and (band.steady_ns >= self._dwell_ns or
+                                         stamp_ns - band.entry_ns >= self._max_inside_ns):
+                    events.append(self._trip(i, stamp_ns))
+            else:
+                events.extend(self._leaving(i, stamp_ns, rpm, offset_pct))
         self._last_ns, self._last_rpm = stamp_ns, rpm
         if self.level != before:
             events.append(self._level_event(stamp_ns))
@@ -363,51 +379,44 @@ class CriticalSpeedMonitor:
             return sorted(near)
         return sorted(self._inside.union(near))
 
-    def _step(self, index, stamp_ns, rpm, was_stale):
-        """Advance band ``index``; return its events."""
+    def _outside(self, index, stamp_ns, rpm, offset_pct, was_stale):
+        """Step band ``index`` while outside its margin: a pass between samples or an entry."""
         band = self._bands[index]
-        c, cfg = band.critical, self.config
-        offset_pct = separation_pct(rpm, c.rpm)
+        c = band.critical
         side = 1 if offset_pct > 0 else -1
-        if band.entry_ns is None:
-            last_offset = self._last_rpm - c.rpm
-            outside = abs(offset_pct) > band.margin_pct
-            if outside and not was_stale and last_offset * (rpm - c.rpm) < 0:
-                # Both samples outside the margin but on either side: passed between them.
-                kind = 'run-up' if side > 0 else 'coast-down'
-                return [self._event(stamp_ns, WARN, 'critical_pass',
-                                    f'{kind} through critical speed {band.label()} between '
-                                    'two speed samples')]
-            if abs(offset_pct) <= band.margin_pct:
-                band.entry_ns, band.entry_rpm, band.steady_ns = stamp_ns, rpm, 0
-                # After a stale gap the side it came from is unknown.
-                last_side = 1 if self._last_rpm > c.rpm else -1
-                band.entry_side = 0 if was_stale or math.isnan(self._last_rpm) else last_side
-                band.outside_since_ns = None
-                self._inside.add(index)
-            return []
-        if abs(offset_pct) <= band.margin_pct + cfg.hysteresis_pct:
-            band.outside_since_ns = None
-            # NaN (no rate yet) counts as steady: the safe side.
-            if not abs(self.rate.rpm_s) >= cfg.steady_rate_rpm_s:
-                band.steady_ns += stamp_ns - self._last_ns
-            if band.tripped:
-                return []
-            if band.steady_ns >= cfg.dwell_time_s * NS:
-                band.tripped = True
-                self._tripped.add(index)
-                return [self._event(stamp_ns, ERROR, 'critical_dwell',
-                                    f'dwelling {band.steady_ns / NS:.1f} s quasi-steady '
-                                    f'(|dN/dt| < {cfg.steady_rate_rpm_s:g} rpm/s) within '
-                                    f'{band.margin_pct:.1f} % of critical speed {band.label()}')]
-            if stamp_ns - band.entry_ns >= cfg.max_inside_time_s * NS:
-                band.tripped = True
-                self._tripped.add(index)
-                return [self._event(stamp_ns, ERROR, 'critical_dwell',
-                                    f'inside {band.margin_pct:.1f} % of critical speed '
-                                    f'{band.label()} for {(stamp_ns - band.entry_ns) / NS:.1f} s '
-                                    f'(max_inside_time_s {cfg.max_inside_time_s:g} s)')]
-            return []
+        if abs(offset_pct) > band.margin_pct:
+            # Both samples outside the margin but on either side: passed between them.
+            kind = 'run-up' if side > 0 else 'coast-down'
+            return [self._event(stamp_ns, WARN, 'critical_pass',
+                                f'{kind} through critical speed {band.label()} between '
+                                'two speed samples')]
+        band.entry_ns, band.entry_rpm, band.steady_ns = stamp_ns, rpm, 0
+        # After a stale gap the side it came from is unknown.
+        last_side = 1 if self._last_rpm > c.rpm else -1
+        band.entry_side = 0 if was_stale or math.isnan(self._last_rpm) else last_side
+        band.outside_since_ns = None
+        self._inside.add(index)
+        return []
+
+    def _trip(self, index, stamp_ns):
+        """Return the dwell event of band ``index`` (quasi-steady or whole time inside)."""
+        band, cfg = self._bands[index], self.config
+        band.tripped = True
+        self._tripped.add(index)
+        if band.steady_ns >= self._dwell_ns:
+            return self._event(stamp_ns, ERROR, 'critical_dwell',
+                               f'dwelling {band.steady_ns / NS:.1f} s quasi-steady '
+                               f'(|dN/dt| < {cfg.steady_rate_rpm_s:g} rpm/s) within '
+                               f'{band.margin_pct:.1f} % of critical speed {band.label()}')
+        return self._event(stamp_ns, ERROR, 'critical_dwell',
+                           f'inside {band.margin_pct:.1f} % of critical speed '
+                           f'{band.label()} for {(stamp_ns - band.entry_ns) / NS:.1f} s '
+                           f'(max_inside_time_s {cfg.max_inside_time_s:g} s)')
+
+    def _leaving(self, index, stamp_ns, rpm, offset_pct):
+        """Step band ``index`` beyond margin + hysteresis: exit after ``off_delay_s``."""
+        band, cfg = self._bands[index], self.config
+        side = 1 if offset_pct > 0 else -1
         if band.outside_since_ns is None:
             band.outside_since_ns = stamp_ns
         if stamp_ns - band.outside_since_ns < cfg.off_delay_s * NS:
@@ -561,6 +570,8 @@ class ModelDriftMonitor:
     def __init__(self, config=ModelDriftConfig()):
         """Start with no modes."""
         self.config = config
+        self._setpoints = SetpointConfig(config.tolerance_pct, math.inf, 0.2, config.on_delay_s,
+                                         config.off_delay_s)
         self._alarms = {}
         self._last = {}
         self._history = {}
@@ -573,6 +584,7 @@ class ModelDriftMonitor:
 
         ``peaks_hz`` (k,) measured peak frequencies; ``modes`` a ModesAtSpeed;
         ``order_hz`` (n_orders,) order-line frequencies at the running speed.
+        Each mode is matched with its nearest peak within ``search_pct``.
         """
         cfg = self.config
         peaks = np.asarray(peaks_hz, dtype=np.float64)
@@ -580,28 +592,33 @@ class ModelDriftMonitor:
             near = np.abs(peaks[:, None] / np.asarray(order_hz)[None, :] - 1.0)
             peaks = peaks[~np.any(near * 100.0 <= cfg.order_exclusion_pct, axis=1)]
         events = []
-        setpoints = SetpointConfig(cfg.tolerance_pct, math.inf, 0.2, cfg.on_delay_s,
-                                   cfg.off_delay_s)
-        for index, f_pred, family, whirl in zip(modes.mode_index, modes.frequency_hz,
-                                                modes.family, modes.whirl):
-            if not f_pred > 0:
-                continue
-            alarm = self._alarms.setdefault(int(index), AlertDangerAlarm(setpoints))
-            error_pct = (peaks / f_pred - 1.0) * 100.0
-            inside = np.abs(error_pct) <= cfg.search_pct
-            if not np.any(inside):
-                continue
-            best = np.argmin(np.abs(np.where(inside, error_pct, np.inf)))
-            history = self._history.setdefault(int(index), deque(maxlen=cfg.averages))
-            history.append(peaks[best])
+        f_pred = np.asarray(modes.frequency_hz, dtype=np.float64)
+        if not peaks.size or not f_pred.size:
+            return events
+        # (n_modes, n_peaks) errors at once; the loop below only touches matched modes.
+        with np.errstate(divide='ignore', invalid='ignore'):
+            distance = np.abs((peaks[None, :] / f_pred[:, None] - 1.0) * 100.0)
+        distance[~(distance <= cfg.search_pct) | ~(f_pred > 0)[:, None]] = np.inf
+        best = np.argmin(distance, axis=1)
+        matched = np.flatnonzero(np.isfinite(distance[np.arange(f_pred.size), best]))
+        for m in matched.tolist():
+            index = int(modes.mode_index[m])
+            alarm = self._alarms.get(index)
+            if alarm is None:
+                alarm = self._alarms[index] = AlertDangerAlarm(self._setpoints)
+            history = self._history.get(index)
+            if history is None:
+                history = self._history[index] = deque(maxlen=cfg.averages)
+            history.append(float(peaks[best[m]]))
             f_meas = float(statistics.median(history))  # np.median costs 20x on 8 values
-            error = (f_meas / f_pred - 1.0) * 100.0
+            predicted = float(f_pred[m])
+            error = (f_meas / predicted - 1.0) * 100.0
             before = alarm.level
             alarm.update(abs(error), stamp_ns)
-            self._last[int(index)] = (f'{family} {whirl}', float(f_pred), f_meas, error)
+            self._last[index] = (f'{modes.family[m]} {modes.whirl[m]}', predicted, f_meas, error)
             if alarm.level != before:
                 events.append(AlarmEvent(stamp_ns, self.SOURCE, alarm.level, 'level',
-                                         self._describe(int(index))))
+                                         self._describe(index)))
         self._level = WARN if any(a.level > OK for a in self._alarms.values()) else OK
         return events
 
@@ -686,6 +703,11 @@ class SensorHealthMonitor:
         self._speed_problem_ns = None
         self._now_ns = None
         self._sources = {}
+        # Integer ns (the stamps are ns since 1970, beyond float precision): t - last > floor(T)
+        # is t - last > T for integer times.
+        self._stale_ns = math.floor(config.stale_timeout_s * NS)
+        self._hold_ns = math.floor(config.hold_s * NS)
+        self._levels_cache = None
 
     def check_block(self, block):
         """Return the BlockCheck of a VibrationBlock and count its problems."""
@@ -708,13 +730,17 @@ class SensorHealthMonitor:
                 self.stream['gaps'] += 1
                 restart = True
         self._last_block = (block.stamp_ns, n, fs, block.channels)
-        samples = np.asarray(block.samples, dtype=np.float64)
-        finite = np.isfinite(samples)
-        nonfinite = ~finite.all(axis=0)
+        self._levels_cache = None
+        # Channel-major copy: a reduction along axis 0 of (n, n_channels) is strided and
+        # costs ten times one along contiguous rows.
+        rows = np.ascontiguousarray(np.asarray(block.samples, dtype=np.float64).T)
+        finite = np.isfinite(rows)
+        nonfinite = ~finite.all(axis=1)
         if nonfinite.any():
-            samples = np.where(finite, samples, 0.0)
-        clipped = (np.abs(samples) >= 0.99 * cfg.full_scale_m_s2).mean(axis=0) > cfg.clip_fraction
-        flat = np.ptp(samples, axis=0) <= cfg.flat_ptp_m_s2 if n else np.ones_like(clipped)
+            rows = np.where(finite, rows, 0.0)
+        at_full_scale = np.count_nonzero(np.abs(rows) >= 0.99 * cfg.full_scale_m_s2, axis=1)
+        clipped = at_full_scale / max(n, 1) > cfg.clip_fraction
+        flat = np.ptp(rows, axis=1) <= cfg.flat_ptp_m_s2 if n else np.ones_like(clipped)
         for i, name in enumerate(block.channels):
             ch = self._channels.setdefault(name, dict.fromkeys(_COUNTERS, 0) | {
                 'last_ns': None, 'problem_ns': None, 'problem': ''})
@@ -729,21 +755,25 @@ class SensorHealthMonitor:
                 ch[key] += int(bool(flag))
             if problems:
                 ch['problem_ns'], ch['problem'] = block.stamp_ns, ', '.join(problems)
-        return BlockCheck(False, restart, nonfinite | clipped | flat, samples)
+        return BlockCheck(False, restart, nonfinite | clipped | flat, rows.T)
 
     def check_speed(self, sample, index):
         """Return True when shaft ``index`` of a SpeedSample is usable; count problems."""
         self.speed['samples'] += 1
+        if self._speed_ns is None or self._now_ns - self._speed_ns > self._stale_ns:
+            self._levels_cache = None  # the speed comes back from STALE
         self._now_ns = sample.stamp_ns if self._now_ns is None else max(self._now_ns,
                                                                         sample.stamp_ns)
         value = float(sample.velocity_rad_s[index])
         if not math.isfinite(value):
             self.speed['nonfinite'] += 1
             self._speed_problem_ns = sample.stamp_ns
+            self._levels_cache = None
             return False
         if self._speed_ns is not None and sample.stamp_ns <= self._speed_ns:
             self.speed['time_backwards'] += 1
             self._speed_problem_ns = sample.stamp_ns
+            self._levels_cache = None
             return False
         self._speed_ns = sample.stamp_ns
         return True
@@ -752,6 +782,7 @@ class SensorHealthMonitor:
         """Count a speed sample rejected elsewhere (e.g. 'implausible') and raise the WARN."""
         self.speed[counter] += 1
         self._speed_problem_ns = stamp_ns
+        self._levels_cache = None
 
     @property
     def now_ns(self):
@@ -764,25 +795,45 @@ class SensorHealthMonitor:
 
     def _level(self, last_ns, problem_ns):
         """Return STALE / WARN / OK from the last data time and the last problem time."""
-        cfg = self.config
-        if last_ns is None or self._now_ns - last_ns > cfg.stale_timeout_s * NS:
+        if last_ns is None or self._now_ns - last_ns > self._stale_ns:
             return STALE
-        if problem_ns is not None and self._now_ns - problem_ns <= cfg.hold_s * NS:
+        if problem_ns is not None and self._now_ns - problem_ns <= self._hold_ns:
             return WARN
         return OK
 
+    def _until(self, last_ns, problem_ns):
+        """Return the latest clock (ns) at which :meth:`_level` surely keeps its value."""
+        if last_ns is None or self._now_ns - last_ns > self._stale_ns:
+            return math.inf  # STALE until new data, which drops the cache
+        until = last_ns + self._stale_ns
+        if problem_ns is not None and self._now_ns - problem_ns <= self._hold_ns:
+            until = min(until, problem_ns + self._hold_ns)
+        return until
+
     def levels(self, channels=()):
-        """Return [(source, level)] of :meth:`statuses` without building the statuses."""
+        """
+        Return [(source, level)] of :meth:`statuses` without building the statuses.
+
+        Called on every comparator output: the list is kept until new data
+        or the clock passing a timeout can change a level (the caller must
+        not modify it).
+        """
+        cache = self._levels_cache
+        if cache is not None and cache[0] == channels and self._now_ns is not None and \
+                self._now_ns <= cache[1]:
+            return cache[2]
         out = [('sensor_health/speed', self._level(self._speed_ns, self._speed_problem_ns))]
+        until = self._until(self._speed_ns, self._speed_problem_ns)
         empty = {'last_ns': None, 'problem_ns': None}
         sources = self._sources
         for name in channels or tuple(self._channels):
             ch = self._channels.get(name, empty)
             source = sources.get(name)
             if source is None:
-                # Called on every comparator output: the source names are formatted once.
                 source = sources[name] = f'sensor_health/{name}'
             out.append((source, self._level(ch['last_ns'], ch['problem_ns'])))
+            until = min(until, self._until(ch['last_ns'], ch['problem_ns']))
+        self._levels_cache = (channels, until, out)
         return out
 
     def speed_status(self):

@@ -25,10 +25,10 @@ from rotor_monitor.alarms import (
     CriticalSpeedConfig, CriticalSpeedMonitor, FirstOut, ISO_20816_ZONES_MM_S,
     ModelDriftConfig, ModelDriftMonitor, SensorHealthConfig, SensorHealthMonitor,
     SetpointConfig, VibrationLevelMonitor)
-from rotor_monitor.dsp import band_rms, order_amplitudes, pick_peaks, SpectrumConfig, \
+from rotor_monitor.dsp import band_weights, order_amplitudes, pick_peaks, SpectrumConfig, \
     StreamingSpectrum
 from rotor_monitor.order_tracking import ShaftAngle
-from rotor_monitor.prediction import modes_at, RPM_PER_RAD_S
+from rotor_monitor.prediction import ModeTable, RPM_PER_RAD_S
 from rotor_monitor.records import AlarmEvent, LEVEL_NAMES, OverallLevel, STALE
 
 NS = 1_000_000_000
@@ -44,7 +44,11 @@ class ComparatorConfig:
     and the prediction's orders; ``level`` vibration setpoints in mm/s RMS;
     ``passing_multiplier`` setpoint multiplier inside a critical margin;
     ``peak_count`` / ``peak_prominence_db`` spectral peak picking;
-    ``speed_history_s`` how much speed history order tracking keeps.
+    ``speed_history_s`` how much speed history order tracking keeps;
+    ``order_tracks`` compute the order amplitudes of every segment (the
+    OrderFrame outputs and the 1x amplitude and phase of the overall
+    levels). No alarm uses them: the offline replay turns them off and
+    tracks orders in the shaft-angle domain instead.
     """
 
     reference_shaft: str = ''
@@ -58,6 +62,7 @@ class ComparatorConfig:
     peak_count: int = 8
     peak_prominence_db: float = 6.0
     speed_history_s: float = 10.0
+    order_tracks: bool = True
 
 
 @dataclass
@@ -98,18 +103,20 @@ class ComparatorOutput:
     channels: tuple = ()
 
 
-def _column_median(values):
+def _row_median(values):
     """
-    Return the median of each column of ``values`` (n, n_channels), as np.median(axis=0).
+    Return the median of each row of ``values`` (n_rows, n), as np.median(axis=1).
 
-    np.partition directly: np.median's overhead is most of its cost on a spectrum.
+    One np.partition along contiguous rows (the upper middle) and the
+    maximum below it: np.median's overhead, and a two-index partition,
+    cost several times more on a spectrum.
     """
-    n = values.shape[0]
+    n = values.shape[1]
     mid = n // 2
+    part = np.partition(values, mid, axis=1)
     if n % 2:
-        return np.partition(values, mid, axis=0)[mid]
-    part = np.partition(values, (mid - 1, mid), axis=0)
-    return 0.5 * (part[mid - 1] + part[mid])
+        return part[:, mid]
+    return 0.5 * (part[:, mid] + part[:, :mid].max(axis=1))
 
 
 class Comparator:
@@ -125,7 +132,9 @@ class Comparator:
         self.first_out = FirstOut()
         self.levels = {}
         self.prediction = None
+        self._modes = None
         self._tracked_orders = None
+        self._weights = (None, None)
         self.channels = ()
         self._level_alarms = []
         self.log = deque(maxlen=1000)
@@ -143,6 +152,7 @@ class Comparator:
     def on_prediction(self, prediction):
         """Use a new Prediction (critical speeds, Campbell) from now on."""
         self.prediction = prediction
+        self._modes = ModeTable(prediction)
         self._tracked_orders = None
         self.critical.set_critical_speeds(prediction.critical_speeds)
         self.drift = ModelDriftMonitor(self.config.drift)  # matches of the old modes are void
@@ -168,7 +178,8 @@ class Comparator:
         position = None if sample.position_rad is None else float(sample.position_rad[index])
         self._speed.append(sample.stamp_ns, omega, position)
         self.speed_rpm = rpm
-        out.events.extend(e for e in events if e.kind != 'level')
+        if events:
+            out.events.extend(e for e in events if e.kind != 'level')
         return self._finish(out)
 
     def on_vibration(self, block):
@@ -224,18 +235,25 @@ class Comparator:
             self._tracked_orders.setflags(write=False)
         return self._tracked_orders
 
+    def _band_weights(self, freqs_hz, band):
+        """Return the overall-level weights (2, n_freq) of this grid and band (kept)."""
+        key = (freqs_hz.size, float(freqs_hz[1]), band)
+        if self._weights[0] != key:
+            self._weights = (key, band_weights(freqs_hz, band))
+        return self._weights[1]
+
     def _analyse(self, frame, fs, out):
         """Overall levels, order tracks, peaks and alarms of one spectrum segment."""
         cfg = self.config
         band = (cfg.spectrum.band_hz[0], min(cfg.spectrum.band_hz[1], 0.5 * fs))
-        acc = band_rms(frame.freqs_hz, frame.psd, band, 'acceleration')
-        vel_mm_s = band_rms(frame.freqs_hz, frame.psd, band, 'velocity') * 1e3
+        psd = frame.psd.T  # (n_channels, n_freq), contiguous
+        acc, velocity = np.sqrt(self._band_weights(frame.freqs_hz, band) @ frame.psd)
+        vel_mm_s = velocity * 1e3
         fresh = self._speed.size and abs(frame.stamp_ns - self._speed.end_ns) <= \
             cfg.critical.stale_timeout_s * NS
         rpm = float(self._speed.omega_at(frame.stamp_ns)) * RPM_PER_RAD_S if fresh else math.nan
-        amp_1x = np.full(len(self.channels), math.nan)
-        phase_1x = np.full(len(self.channels), math.nan)
-        if rpm > 0:
+        amp_1x = phase_1x = (math.nan,) * len(self.channels)
+        if rpm > 0 and cfg.order_tracks:
             orders = self._orders()
             times = frame.start_ns + np.arange(frame.segment.shape[0]) * (NS / fs)
             theta = self._speed.angle_at(times)
@@ -245,29 +263,29 @@ class Comparator:
             out.orders.append(OrderFrame(frame.stamp_ns, rpm, orders, np.abs(amps), phase))
             one = int(np.argmin(np.abs(orders - 1.0)))
             omega = rpm / RPM_PER_RAD_S
-            amp_1x = np.abs(amps[one]) / omega * 1e3
-            phase_1x = phase[one]
+            amp_1x = (np.abs(amps[one]) / omega * 1e3).tolist()
+            phase_1x = phase[one].tolist()
         passing = self.critical.passing
         good = []
         overall = []
-        for i, name in enumerate(self.channels):
+        columns = zip(self.channels, vel_mm_s.tolist(), acc.tolist(), amp_1x, phase_1x)
+        for i, (name, vel, a, amp, ph) in enumerate(columns):
             suspect = frame.stamp_ns <= self._suspect_until.get(name, -1)
             monitor = self.levels[name]
             if not suspect:
                 good.append(i)
-                monitor.update(float(vel_mm_s[i]), frame.stamp_ns, passing)
-            overall.append(OverallLevel(name, frame.stamp_ns, float(vel_mm_s[i]), float(acc[i]),
-                                        float(amp_1x[i]), float(phase_1x[i]), rpm,
+                monitor.update(vel, frame.stamp_ns, passing)
+            overall.append(OverallLevel(name, frame.stamp_ns, vel, a, amp, ph, rpm,
                                         monitor.alarm.level))
         out.overall.append(overall)
         if good and rpm > 0 and self.prediction is not None:
-            psd = frame.psd[:, good]
-            norm = _column_median(psd[1:])
-            spectrum = np.mean(psd / np.where(norm > 0, norm, 1.0), axis=1)
+            part = psd if len(good) == psd.shape[0] else psd[good]
+            norm = _row_median(part[:, 1:])
+            spectrum = (1.0 / np.where(norm > 0, norm, 1.0)) @ part / len(good)
             peaks, _ = pick_peaks(frame.freqs_hz, spectrum, cfg.peak_count,
                                   cfg.peak_prominence_db, band)
             out.peaks.append(PeakFrame(frame.stamp_ns, rpm, peaks))
-            self.drift.update(frame.stamp_ns, peaks, modes_at(self.prediction, rpm),
+            self.drift.update(frame.stamp_ns, peaks, self._modes.at(rpm),
                               self._orders() * rpm / 60.0)
 
     # -- outputs ----------------------------------------------------------

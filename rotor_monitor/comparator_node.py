@@ -31,6 +31,8 @@ from std_msgs.msg import Float64MultiArray
 PARAMETERS = {
     'reference_shaft': ('', "JointState name of the reference shaft ('' = first entry)", None),
     'orders': ([0.0], 'Orders tracked besides 1x and the prediction orders (0 = none)', None),
+    'order_tracks': (True, 'Compute order amplitudes (1x amplitude/phase, dashboard order '
+                     'tracks); no alarm uses them', None),
     'nperseg': (4096, 'Samples per FFT segment', (16, 1 << 20)),
     'overlap': (0.5, 'Fraction of a segment shared with the next', (0.0, 0.95)),
     'window': ('hann', 'scipy.signal window name', None),
@@ -96,6 +98,7 @@ def comparator_config(p):
         level=SetpointConfig(p['alert_mm_s'], p['danger_mm_s'], p['level_hysteresis'],
                              p['level_on_delay_s'], p['level_off_delay_s']),
         passing_multiplier=p['passing_multiplier'],
+        order_tracks=bool(p['order_tracks']),
         drift=ModelDriftConfig(tolerance_pct=p['drift_tolerance_pct'],
                                on_delay_s=p['drift_on_delay_s']),
         health=SensorHealthConfig(stale_timeout_s=p['stale_timeout_s'],

@@ -20,7 +20,9 @@ import functools
 import math
 
 import numpy as np
-from scipy import signal
+from scipy import fft, signal
+
+TINY = np.finfo(np.float64).tiny
 
 
 @dataclass(frozen=True)
@@ -83,16 +85,31 @@ def segment_spectra(segments, fs, window):
     ``segments`` (..., nperseg, n_channels) m/s^2; ``amplitude`` peak m/s^2
     and ``psd`` (m/s^2)^2/Hz, both (..., n_freq, n_channels).
     """
-    nperseg = segments.shape[-2]
+    freqs, amplitude, psd = channel_spectra(np.swapaxes(segments, -1, -2), fs, window)
+    return freqs, np.swapaxes(amplitude, -1, -2), np.swapaxes(psd, -1, -2)
+
+
+def channel_spectra(segments, fs, window):
+    """
+    Return (freqs_hz, amplitude, psd) of windowed channel-major segments.
+
+    As :func:`segment_spectra` with the channel axis first: ``segments``
+    (..., n_channels, nperseg); ``amplitude`` and ``psd`` (..., n_channels,
+    n_freq), C-contiguous. The FFT runs along contiguous memory (a strided
+    FFT axis costs almost twice as much).
+    """
+    nperseg = segments.shape[-1]
     w, coherent, power = window_weights(window, nperseg)
-    spec = np.fft.rfft(segments * w[:, None], axis=-2)
+    # Windowed straight into a new C-ordered array (one pass), transformed in place.
+    windowed = np.multiply(segments, w, order='C', dtype=np.float64)
+    spec = fft.rfft(windowed, axis=-1, overwrite_x=True)
     mag2 = spec.real ** 2 + spec.imag ** 2
-    one_sided = np.full(mag2.shape[-2], 2.0)
+    one_sided = np.full(mag2.shape[-1], 2.0)
     one_sided[0] = 1.0
     if nperseg % 2 == 0:
         one_sided[-1] = 1.0
-    psd = mag2 * (one_sided / (fs * power))[:, None]
-    amplitude = np.sqrt(mag2) * (one_sided / coherent)[:, None]
+    psd = mag2 * (one_sided / (fs * power))
+    amplitude = np.sqrt(mag2) * (one_sided / coherent)
     return np.fft.rfftfreq(nperseg, 1.0 / fs), amplitude, psd
 
 
@@ -104,22 +121,25 @@ def welch_psd(samples, fs, config=SpectrumConfig()):
                         scaling='density', detrend=False)
 
 
-def band_rms(freqs_hz, psd, band_hz, quantity='acceleration'):
+def band_weights(freqs_hz, band_hz):
     """
-    Return the RMS (n_channels,) of ``psd`` (n_freq, n_channels) over ``band_hz``.
+    Return the weights (2, n_freq) of the overall levels in ``band_hz`` (low, high) Hz.
 
-    ``quantity`` 'acceleration' gives m/s^2 RMS; 'velocity' integrates once
-    in the frequency domain and gives m/s RMS. DC is never included.
+    For a PSD ``psd`` (n_freq, n_channels) in (m/s^2)^2/Hz on the grid
+    ``freqs_hz`` (n_freq,), ``np.sqrt(weights @ psd)`` is (2, n_channels):
+    row 0 the RMS acceleration (m/s^2), row 1 the RMS velocity (m/s, once
+    integrated in the frequency domain). DC is never included. One
+    weighted sum per row, so a caller that keeps the weights pays one
+    matrix product per spectrum.
     """
+    freqs_hz = np.asarray(freqs_hz, dtype=np.float64)
     lo, hi = band_hz
     keep = (freqs_hz >= lo) & (freqs_hz <= hi) & (freqs_hz > 0)
     df = freqs_hz[1] - freqs_hz[0]
-    part = psd[keep]
-    if quantity == 'velocity':
-        part = part / ((2 * np.pi * freqs_hz[keep]) ** 2)[:, None]
-    elif quantity != 'acceleration':
-        raise ValueError(f"quantity={quantity!r}, allowed 'acceleration' or 'velocity'")
-    return np.sqrt(part.sum(axis=0) * df)
+    weights = np.zeros((2, freqs_hz.size))
+    weights[0, keep] = df
+    weights[1, keep] = df / (2 * np.pi * freqs_hz[keep]) ** 2
+    return weights
 
 
 def order_amplitudes(segment, fs, theta, orders, window):
@@ -169,21 +189,27 @@ def pick_peaks(freqs_hz, spectrum, count=8, prominence_db=6.0, band_hz=(0.0, mat
     """
     Return (freq_hz (k,), value (k,)) of the ``count`` most prominent peaks, strongest first.
 
-    ``spectrum`` (n_freq,) a PSD or amplitude spectrum; prominence in dB of
-    10*log10(spectrum); peak frequencies refined by parabolic interpolation
-    of the log spectrum (accurate to a small fraction of a bin).
+    ``spectrum`` (n_freq,) a PSD or amplitude spectrum on the increasing grid
+    ``freqs_hz``; only peaks in ``band_hz`` count, with their prominence (dB
+    of 10*log10(spectrum)) measured within the band and one bin either side;
+    peak frequencies refined by parabolic interpolation of the log spectrum
+    (accurate to a small fraction of a bin).
     """
-    level = 10.0 * np.log10(np.maximum(spectrum, np.finfo(float).tiny))
     lo, hi = band_hz
+    # The band only: what lies beyond it is not watched, and the search costs per bin.
+    first = max(int(freqs_hz.searchsorted(lo, side='left')) - 1, 0)
+    last = min(int(freqs_hz.searchsorted(hi, side='right')) + 1, spectrum.size)
+    level = 10.0 * np.log10(np.maximum(spectrum[first:last], TINY))
     idx, props = signal.find_peaks(level, prominence=prominence_db)
-    idx_keep = (freqs_hz[idx] >= lo) & (freqs_hz[idx] <= hi) & (idx > 0) & (idx < level.size - 1)
+    freqs = freqs_hz[first:last]
+    idx_keep = (freqs[idx] >= lo) & (freqs[idx] <= hi)
     idx, prominence = idx[idx_keep], props['prominences'][idx_keep]
     idx = idx[np.argsort(prominence)[::-1][:count]]
     left, mid, right = level[idx - 1], level[idx], level[idx + 1]
     denom = left - 2 * mid + right
     shift = np.where(denom < 0, 0.5 * (left - right) / np.where(denom < 0, denom, -1.0), 0.0)
     df = freqs_hz[1] - freqs_hz[0]
-    return freqs_hz[idx] + shift * df, spectrum[idx]
+    return freqs[idx] + shift * df, spectrum[first:last][idx]
 
 
 @dataclass
@@ -223,32 +249,35 @@ class StreamingSpectrum:
 
     def reset(self):
         """Forget buffered samples and the PSD average (the next block starts fresh)."""
-        self._pending = np.zeros((0, self.n_channels), dtype=np.float64)
+        # Channel-major (n_channels, n): every per-channel operation runs on contiguous memory.
+        self._pending = np.zeros((self.n_channels, 0), dtype=np.float64)
         self._history.clear()
 
     def feed(self, samples, stamp_ns):
         """
         Append ``samples`` (n, n_channels) whose first sample is at ``stamp_ns``.
 
-        Returns the list of SpectrumFrame completed by this block.
+        Returns the list of SpectrumFrame completed by this block; their
+        arrays are views of channel-major arrays (``frame.psd.T`` is
+        C-contiguous).
         """
         # Anchor every segment to this block's stamp so rounding never accumulates.
-        data_ns = int(stamp_ns) - int(round(self._pending.shape[0] * 1e9 / self.fs))
-        data = np.concatenate([self._pending, samples], axis=0)
+        data_ns = int(stamp_ns) - int(round(self._pending.shape[1] * 1e9 / self.fs))
+        data = np.concatenate([self._pending, np.asarray(samples, dtype=np.float64).T], axis=1)
         nperseg, hop = int(self.config.nperseg), self.config.hop
-        n_seg = 0 if data.shape[0] < nperseg else 1 + (data.shape[0] - nperseg) // hop
+        n_seg = 0 if data.shape[1] < nperseg else 1 + (data.shape[1] - nperseg) // hop
         frames = []
         if n_seg:
-            view = np.lib.stride_tricks.sliding_window_view(data, nperseg, axis=0)[::hop][:n_seg]
-            segments = np.swapaxes(view, 1, 2)
-            freqs, amplitude, psd = segment_spectra(segments, self.fs, self.config.window)
+            view = np.lib.stride_tricks.sliding_window_view(data, nperseg, axis=1)
+            segments = np.swapaxes(view[:, ::hop][:, :n_seg], 0, 1)
+            freqs, amplitude, psd = channel_spectra(segments, self.fs, self.config.window)
             half_ns = int(round(nperseg * 0.5e9 / self.fs))
             for k in range(n_seg):
                 self._history.append(psd[k])
                 start_ns = data_ns + int(round(k * hop * 1e9 / self.fs))
+                average = sum(self._history) / len(self._history)
                 frames.append(SpectrumFrame(
                     stamp_ns=start_ns + half_ns, start_ns=start_ns, freqs_hz=freqs,
-                    amplitude=amplitude[k], psd=sum(self._history) / len(self._history),
-                    segment=segments[k]))
-        self._pending = data[n_seg * hop:].copy()
+                    amplitude=amplitude[k].T, psd=average.T, segment=segments[k].T))
+        self._pending = data[:, n_seg * hop:].copy()
         return frames

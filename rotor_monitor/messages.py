@@ -248,17 +248,18 @@ def encode_speed(sample):
 
 def decode_speed(msg, topic=TOPIC_SPEED):
     """Return a SpeedSample from a JointState (rclpy or rosbags message)."""
-    names = tuple(str(n) for n in msg.name)
+    names = tuple(map(str, msg.name))
     velocity = np.array(msg.velocity, dtype=np.float64)
     if velocity.size != len(names):
         raise MessageFormatError(
             f'{topic}: velocity has {velocity.size} entries for {len(names)} names {names}')
-    position = np.array(msg.position, dtype=np.float64)
-    if position.size not in (0, len(names)):
-        raise MessageFormatError(
-            f'{topic}: position has {position.size} entries, must be 0 or {len(names)}')
-    return SpeedSample(stamp_to_ns(msg.header.stamp), names, velocity,
-                       position if position.size else None)
+    position = None
+    if len(msg.position):
+        position = np.array(msg.position, dtype=np.float64)
+        if position.size != len(names):
+            raise MessageFormatError(
+                f'{topic}: position has {position.size} entries, must be 0 or {len(names)}')
+    return SpeedSample(stamp_to_ns(msg.header.stamp), names, velocity, position)
 
 
 def _table_msg(row_label, columns, table):

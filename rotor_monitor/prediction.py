@@ -48,21 +48,56 @@ def compute_prediction(config, speed_range_rpm=None, orders=None, n_modes=8, n_s
     return Prediction(critical_speeds=list(result.critical_speeds), campbell=result, rig=cfg.rig)
 
 
+class ModeTable:
+    """
+    The tracked modes of a Prediction laid out for interpolation at a running speed.
+
+    ``speeds_rpm`` (n_speeds,) the Campbell grid; ``frequency_hz`` and
+    ``damping_ratio`` (n_modes, n_speeds). :meth:`at` interpolates every
+    mode at once (the comparator asks once per spectrum).
+    """
+
+    def __init__(self, prediction):
+        """Lay out the Campbell data of ``prediction``."""
+        camp = prediction.campbell
+        modes = camp.modes
+        self.speeds_rpm = np.asarray(camp.speeds_rpm, dtype=np.float64)
+        self.frequency_hz = np.array([m.frequency_hz for m in modes], np.float64).reshape(
+            len(modes), self.speeds_rpm.size)
+        self.damping_ratio = np.array([m.damping_ratio for m in modes], np.float64).reshape(
+            len(modes), self.speeds_rpm.size)
+        self.mode_index = np.array([m.index for m in modes], int)
+        self.family = tuple(m.family for m in modes)
+        self.whirl = tuple(m.whirl for m in modes)
+
+    def at(self, rpm):
+        """
+        Return the ModesAtSpeed at ``rpm`` (reference shaft).
+
+        Linear in the Campbell data between grid speeds, held constant
+        outside the grid (as np.interp).
+        """
+        rpm = float(rpm)
+        speeds = self.speeds_rpm
+        if speeds.size < 2:
+            column = (slice(None), 0)
+            freq, zeta = self.frequency_hz[column], self.damping_ratio[column]
+        else:
+            j = min(max(int(np.searchsorted(speeds, rpm, side='right')) - 1, 0), speeds.size - 2)
+            s = min(max((rpm - speeds[j]) / (speeds[j + 1] - speeds[j]), 0.0), 1.0) \
+                if math.isfinite(rpm) else math.nan
+            f, z = self.frequency_hz, self.damping_ratio
+            freq = f[:, j] + s * (f[:, j + 1] - f[:, j])
+            zeta = z[:, j] + s * (z[:, j + 1] - z[:, j])
+        return ModesAtSpeed(speed_rpm=rpm, mode_index=self.mode_index, frequency_hz=freq,
+                            damping_ratio=zeta, family=self.family, whirl=self.whirl)
+
+
 def modes_at(prediction, rpm):
     """
     Return the ModesAtSpeed of every tracked mode at ``rpm`` (reference shaft).
 
     Frequencies and damping ratios are interpolated linearly in the Campbell
-    data (held constant outside its speed grid).
+    data (held constant outside its speed grid); see :class:`ModeTable`.
     """
-    camp = prediction.campbell
-    speeds = np.asarray(camp.speeds_rpm, dtype=np.float64)
-    modes = camp.modes
-    if not modes:
-        return ModesAtSpeed(float(rpm), np.zeros(0, int), np.zeros(0), np.zeros(0), (), ())
-    freq = camp.frequencies_at(rpm)
-    zeta = np.array([np.interp(rpm, speeds, m.damping_ratio) for m in modes])
-    return ModesAtSpeed(
-        speed_rpm=float(rpm), mode_index=np.array([m.index for m in modes]), frequency_hz=freq,
-        damping_ratio=zeta, family=tuple(m.family for m in modes),
-        whirl=tuple(m.whirl for m in modes))
+    return ModeTable(prediction).at(rpm)

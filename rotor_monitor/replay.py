@@ -22,9 +22,10 @@ gaps, speed gaps, sensor problems by channel and time, a damaged end). At the
 end the measured resonances are identified and paired with the predicted
 critical speeds (:mod:`rotor_monitor.resonance`).
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import hashlib
 import math
+import multiprocessing
 from pathlib import Path
 import sys
 import time
@@ -34,6 +35,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rotor_model.config import load_config
 from rotor_model.errors import RotorModelError
 from rotor_monitor import messages
+from rotor_monitor.alarms import SensorHealthMonitor
 from rotor_monitor.block_assembler import BlockAssembler
 from rotor_monitor.can_codec import ChannelMap, RigCodec
 from rotor_monitor.comparator import Comparator, ComparatorConfig
@@ -70,7 +72,9 @@ class ReplaySettings:
     (defaults: config/rig.dbc and the simulator's map for the rig);
     ``speed_topic`` / ``vibration_topic`` our topics in the bag;
     ``rerun_path`` write the dashboard .rrd there ('' = none);
-    ``progress`` show a tqdm bar on stderr.
+    ``progress`` show a tqdm bar on stderr; ``parallel`` track orders in a
+    second (forked) process reading the bag alongside (same results, two
+    cores).
     """
 
     comparator: ComparatorConfig = ComparatorConfig()
@@ -89,6 +93,7 @@ class ReplaySettings:
     vibration_topic: str = 'vibration'
     rerun_path: str = ''
     progress: bool = True
+    parallel: bool = True
 
 
 class DecimatedSeries:
@@ -351,52 +356,221 @@ def _codec(settings, rig):
     return RigCodec.from_file(dbc, channel_map), dbc
 
 
-class _Replay:
-    """The state of one replay run (see :func:`replay`)."""
+class SensorProblems:
+    """
+    Per-channel problem intervals from a SensorHealthMonitor's counters.
 
-    def __init__(self, rig, prediction, settings):
+    ``by_channel`` channel -> {kind: Intervals} of the blocks with NaN/inf,
+    clipped or flat-lined samples (HEALTH_KEYS); :meth:`update` after the
+    monitor checked a block; :meth:`valid` which channels of an order point
+    had no problem during its revolutions.
+    """
+
+    def __init__(self, health, revolutions):
+        """Watch ``health``; order points span ``revolutions`` shaft revolutions."""
+        self.health = health
+        self.revolutions = revolutions
+        self.by_channel = {}
+        self._seen = {}
+
+    def update(self, block, end_ns):
+        """Turn counter increases since the last block into intervals [stamp, end_ns]."""
+        for name in block.channels:
+            counters = self.health.counters(name)
+            counts = [counters[k] for k in HEALTH_KEYS]
+            before = self._seen.get(name, [0] * len(HEALTH_KEYS))
+            for kind, now, was in zip(HEALTH_KEYS, counts, before):
+                if now > was:
+                    problems = self.by_channel.setdefault(name, {})
+                    problems.setdefault(kind, Intervals(join_ns=NS // 10)).add(
+                        block.stamp_ns, end_ns)
+            self._seen[name] = counts
+
+    def valid(self, point, channels):
+        """Return (n_channels,) bool: ``channels`` of an OrderPoint free of problems."""
+        half_ns = int(0.5 * self.revolutions * 60.0 / max(point.speed_rpm, 1e-9) * NS)
+        return np.array([not any(iv.overlaps(point.stamp_ns - half_ns, point.stamp_ns + half_ns)
+                                 for iv in self.by_channel.get(name, {}).values())
+                         for name in channels])
+
+
+def _replay_orders(prediction, settings):
+    """Orders tracked offline: 1x, the prediction's and the configured, up to max_order."""
+    orders = sorted({1.0, *(float(o) for o in prediction.campbell.orders),
+                     *settings.comparator.orders})
+    return [o for o in orders if o <= settings.order_tracking.max_order]
+
+
+def _top_rpm(prediction):
+    """Return the highest speed (rpm) of the Campbell grid and the operating range."""
+    campbell = prediction.campbell
+    return max(float(np.max(campbell.speeds_rpm)), campbell.operating_range_rpm[1])
+
+
+@dataclass
+class OrderPart:
+    """
+    What the order-tracking side of a replay found (see :class:`_OrderReplay`).
+
+    ``store`` / ``order_map`` OrderTrackStore and OrderSpectrumStore (None
+    without vibration); ``time_at_speed_s`` (n_bins,) over ``speed_bins``;
+    ``speed`` DecimatedSeries of the reference speed (rpm); ``speed_range_rpm``
+    (min, max) measured, (0, 0) without speed; ``counters`` the tracker's.
+    """
+
+    store: object
+    order_map: object
+    speed_bins: SpeedBins
+    time_at_speed_s: np.ndarray
+    speed: DecimatedSeries
+    speed_range_rpm: tuple
+    counters: dict
+
+
+class _OrderReplay:
+    """
+    The order-tracking side of a replay: shaft-angle order tracking and speed statistics.
+
+    Fed the same records as the alarm side (:class:`_AlarmReplay`), it needs
+    nothing of it, so it can run in a second process reading the bag itself.
+    Its own SensorHealthMonitor (the comparator's config, the same blocks)
+    finds the same sensor problems, whose order-point columns it drops.
+    """
+
+    def __init__(self, prediction, settings):
         self.settings = settings
-        self.prediction = prediction
         cfg = settings.comparator
-        self.comparator = Comparator(cfg)
-        self.events = []
-        self.events_dropped = 0
-        self._collect(self.comparator.on_prediction(prediction))
-        campbell = prediction.campbell
-        orders = sorted({1.0, *(float(o) for o in campbell.orders), *cfg.orders})
-        self.orders = [o for o in orders if o <= settings.order_tracking.max_order]
+        self.orders = _replay_orders(prediction, settings)
         self.tracker = OrderTracker(self.orders, settings.order_tracking, cfg.reference_shaft)
-        top_rpm = max(float(np.max(campbell.speeds_rpm)), campbell.operating_range_rpm[1])
+        # Offline no latency to keep: only vibration blocks resample (what the speed covers
+        # by then), never a speed sample; far fewer calls, each of mostly fixed cost.
+        self.tracker.min_chunk = math.inf
+        top_rpm = _top_rpm(prediction)
         self.speed_bins = SpeedBins(settings.order_tracking.min_speed_rpm, 1.5 * top_rpm,
                                     settings.speed_bin_pct)
         self.map_bins = SpeedBins(settings.order_tracking.min_speed_rpm, 1.5 * top_rpm, 2.0)
         self.time_at_speed = np.zeros(self.speed_bins.count)
-        max_hz = settings.cascade_max_hz or 1.3 * max(
-            [float(np.max(m.frequency_hz)) for m in campbell.modes] +
-            [max(self.orders) * top_rpm / 60.0])
-        self.cascade = Cascade(np.linspace(0.0, 1.25 * top_rpm, settings.cascade_bins + 1),
-                               peak_edges_hz=np.linspace(0.0, max_hz, 201),
-                               peaks=np.zeros((settings.cascade_bins, 200), np.int64))
-        self.coverage = Coverage(stream_gaps=Intervals(), speed_gaps=Intervals())
+        self.problems = SensorProblems(SensorHealthMonitor(cfg.health),
+                                       settings.order_tracking.revolutions)
         self.store = None
         self.order_map = None
         self.channels = ()
         self.speed = DecimatedSeries(1)
-        self.overall = None
-        self.next_tick_ns = None
-        self.tick_ns = int(settings.tick_period_s * NS)
-        self._health = {}
-        self._next_block_ns = None
-        self._last_speed = None
+        self._stale_ns = cfg.critical.stale_timeout_s * NS
+        self._speed_seen = False
         self._speed_range = [math.inf, -math.inf]
         self._speed_rows = ([], [])
         self._speed_tail = None
+
+    def on_speed(self, sample):
+        """Feed one SpeedSample to the order tracker and the speed statistics."""
+        self.tracker.on_speed(sample)  # records the angle (min_chunk = inf: no points here)
+        names = tuple(sample.names)
+        ref = self.settings.comparator.reference_shaft
+        if names and (not ref or ref in names):
+            rpm = float(sample.velocity_rad_s[names.index(ref) if ref else 0]) * RPM_PER_RAD_S
+            if math.isfinite(rpm):
+                self._speed_seen = True
+                self._speed_rows[0].append(sample.stamp_ns)
+                self._speed_rows[1].append(rpm)
+                if len(self._speed_rows[0]) >= SPEED_BATCH:
+                    self._flush_speed()
+
+    def _flush_speed(self):
+        """
+        Add the buffered reference speeds to the time at speed, speed range and history.
+
+        In batches (np.bincount) rather than per sample; the time between two
+        samples no more than the stale timeout apart counts at the first one's speed.
+        """
+        stamps, rpms = self._speed_rows
+        if not stamps:
+            return
+        t, rpm = np.array(stamps, np.int64), np.array(rpms)
+        self._speed_rows = ([], [])
+        previous = self._speed_tail
+        self._speed_tail = (int(t[-1]), float(rpm[-1]))
+        prev_t = np.concatenate([[previous[0] if previous else t[0]], t[:-1]])
+        prev_rpm = np.concatenate([[previous[1] if previous else math.nan], rpm[:-1]])
+        dt_ns = t - prev_t
+        bins = self.speed_bins.index(prev_rpm)
+        use = (dt_ns > 0) & (dt_ns <= self._stale_ns) & (bins >= 0)
+        self.time_at_speed += np.bincount(bins[use], weights=dt_ns[use] / NS,
+                                          minlength=self.speed_bins.count)
+        self._speed_range = [min(self._speed_range[0], float(rpm.min())),
+                             max(self._speed_range[1], float(rpm.max()))]
+        self.speed.extend(t, rpm[:, None])
+
+    def on_vibration(self, block):
+        """Feed one VibrationBlock to the health check and the order tracker."""
+        self.problems.health.check_block(block)
+        self.problems.update(block, block.stamp_ns + block.duration_ns)
+        if tuple(block.channels) != self.channels:
+            self.channels = tuple(dict.fromkeys(self.channels + tuple(block.channels)))
+            if self.store is None:
+                self.store = OrderTrackStore(self.orders, self.channels, self.speed_bins)
+                self.order_map = OrderSpectrumStore(self.channels, self.map_bins)
+        tracked = self.tracker.on_vibration(block)
+        if tracked.points:
+            valid = None if not self.problems.by_channel else np.array(
+                [self.problems.valid(point, self.tracker.channels) for point in tracked.points])
+            self.store.add_points(tracked.points, self.tracker.channels, valid)
+        for spectrum in tracked.spectra:
+            self.order_map.add(spectrum, self.tracker.channels)
+
+    def part(self):
+        """Return the OrderPart found so far."""
+        self._flush_speed()
+        return OrderPart(self.store or OrderTrackStore(self.orders, (), self.speed_bins),
+                         self.order_map, self.speed_bins, self.time_at_speed, self.speed,
+                         tuple(self._speed_range) if self._speed_seen else (0.0, 0.0),
+                         dict(self.tracker.counters))
+
+
+class _AlarmReplay:
+    """
+    The alarm side of a replay: the live comparator core, coverage, cascade, levels, .rrd.
+
+    Fed every record in recording order with the node's clock ticks at bag
+    time, so its alarm history is the live node's.
+    """
+
+    def __init__(self, prediction, settings):
+        self.settings = settings
+        self.prediction = prediction
+        # The live node's core. Its time-domain order amplitudes feed no alarm, only the
+        # dashboard: computed only for the .rrd (the report tracks orders in the angle domain).
+        self.comparator = Comparator(replace(settings.comparator,
+                                             order_tracks=bool(settings.rerun_path)))
+        self.events = []
+        self.events_dropped = 0
+        self._collect(self.comparator.on_prediction(prediction))
+        campbell = prediction.campbell
+        top_rpm = _top_rpm(prediction)
+        max_hz = settings.cascade_max_hz or 1.3 * max(
+            [float(np.max(m.frequency_hz)) for m in campbell.modes] +
+            [max(_replay_orders(prediction, settings)) * top_rpm / 60.0])
+        self.cascade = Cascade(np.linspace(0.0, 1.25 * top_rpm, settings.cascade_bins + 1),
+                               peak_edges_hz=np.linspace(0.0, max_hz, 201),
+                               peaks=np.zeros((settings.cascade_bins, 200), np.int64))
+        self.coverage = Coverage(stream_gaps=Intervals(), speed_gaps=Intervals())
+        self.problems = SensorProblems(self.comparator.health,
+                                       settings.order_tracking.revolutions)
+        self.coverage.sensor_problems = self.problems.by_channel
+        self.channels = ()
+        self.overall = None
+        self.next_tick_ns = None
+        self.tick_ns = int(settings.tick_period_s * NS)
+        self._stale_ns = settings.comparator.critical.stale_timeout_s * NS
+        self._next_block_ns = None
+        self._last_speed_ns = None
         self.view = None
         self._rerun_next_ns = None
 
-    # -- helpers ----------------------------------------------------------
     def _collect(self, out):
         """Keep the alarm events of one comparator output."""
+        if not out.events:
+            return out
         room = MAX_EVENTS - len(self.events)
         self.events.extend(out.events[:max(room, 0)])
         self.events_dropped += max(0, len(out.events) - max(room, 0))
@@ -417,57 +591,25 @@ class _Replay:
             self.next_tick_ns += self.tick_ns
 
     def on_speed(self, sample):
-        """Feed one SpeedSample to the comparator, the order tracker and the statistics."""
+        """Feed one SpeedSample to the comparator and the coverage."""
         self._mark(sample.stamp_ns)
         c = self.coverage
         c.speed_samples += 1
         c.speed_first_ns = sample.stamp_ns if c.speed_first_ns is None else c.speed_first_ns
-        stale_ns = self.settings.comparator.critical.stale_timeout_s * NS
-        if self._last_speed is not None and sample.stamp_ns - self._last_speed[0] > stale_ns:
-            c.speed_gaps.add(self._last_speed[0], sample.stamp_ns)
+        if self._last_speed_ns is not None and sample.stamp_ns - self._last_speed_ns > \
+                self._stale_ns:
+            c.speed_gaps.add(self._last_speed_ns, sample.stamp_ns)
         out = self._collect(self.comparator.on_speed(sample))
-        self._points(self.tracker.on_speed(sample))
-        names = tuple(sample.names)
+        names = sample.names
         ref = self.settings.comparator.reference_shaft
-        if names and (not ref or ref in names):
-            rpm = float(sample.velocity_rad_s[names.index(ref) if ref else 0]) * RPM_PER_RAD_S
-            if math.isfinite(rpm):
-                self._last_speed = (sample.stamp_ns, rpm)
-                self._speed_rows[0].append(sample.stamp_ns)
-                self._speed_rows[1].append(rpm)
-                if len(self._speed_rows[0]) >= SPEED_BATCH:
-                    self._flush_speed()
+        if names and (not ref or ref in names) and math.isfinite(
+                sample.velocity_rad_s[names.index(ref) if ref else 0]):
+            self._last_speed_ns = sample.stamp_ns
         c.speed_last_ns = sample.stamp_ns
         self._rerun(sample, out)
 
-    def _flush_speed(self):
-        """
-        Add the buffered reference speeds to the time at speed, speed range and history.
-
-        In batches (np.bincount) rather than per sample; the time between two
-        samples no more than the stale timeout apart counts at the first one's speed.
-        """
-        stamps, rpms = self._speed_rows
-        if not stamps:
-            return
-        t, rpm = np.array(stamps, np.int64), np.array(rpms)
-        self._speed_rows = ([], [])
-        previous = self._speed_tail
-        self._speed_tail = (int(t[-1]), float(rpm[-1]))
-        prev_t = np.concatenate([[previous[0] if previous else t[0]], t[:-1]])
-        prev_rpm = np.concatenate([[previous[1] if previous else math.nan], rpm[:-1]])
-        dt_ns = t - prev_t
-        stale_ns = self.settings.comparator.critical.stale_timeout_s * NS
-        bins = self.speed_bins.index(prev_rpm)
-        use = (dt_ns > 0) & (dt_ns <= stale_ns) & (bins >= 0)
-        self.time_at_speed += np.bincount(bins[use], weights=dt_ns[use] / NS,
-                                          minlength=self.speed_bins.count)
-        self._speed_range = [min(self._speed_range[0], float(rpm.min())),
-                             max(self._speed_range[1], float(rpm.max()))]
-        self.speed.extend(t, rpm[:, None])
-
     def on_vibration(self, block):
-        """Feed one VibrationBlock to the comparator, order tracker, cascade and coverage."""
+        """Feed one VibrationBlock to the comparator, cascade, levels and coverage."""
         self._mark(block.stamp_ns)
         c = self.coverage
         c.blocks += 1
@@ -482,13 +624,11 @@ class _Replay:
         for name in block.channels:
             c.channel_time_ns[name] = c.channel_time_ns.get(name, 0) + block.duration_ns
         out = self._collect(self.comparator.on_vibration(block))
-        self._sensor_problems(block, end_ns)
+        self.problems.update(block, end_ns)
         if tuple(block.channels) != self.channels:
-            self._channels(block.channels)
-        # Offline no latency to keep: a speed sample resamples only what a whole block
-        # left uncovered (half as many calls, each of mostly fixed cost).
-        self.tracker.min_chunk = max(self.tracker.min_chunk, block.samples.shape[0])
-        self._points(self.tracker.on_vibration(block))
+            self.channels = tuple(dict.fromkeys(self.channels + tuple(block.channels)))
+            if self.overall is None:
+                self.overall = DecimatedSeries(len(self.channels))
         for frame, overall in zip(out.spectra, out.overall):
             rpm = overall[0].speed_rpm if overall else math.nan
             self.overall.append(frame.stamp_ns, [o.velocity_rms_mm_s for o in overall]
@@ -499,47 +639,6 @@ class _Replay:
         for peaks in out.peaks:
             self.cascade.add_peaks(peaks.speed_rpm, peaks.freqs_hz)
         self._rerun(block, out)
-
-    def _channels(self, channels):
-        """Start the order stores on the first channel set (later sets map by name)."""
-        self.channels = tuple(dict.fromkeys(self.channels + tuple(channels)))
-        if self.store is None:
-            self.store = OrderTrackStore(self.orders, self.channels, self.speed_bins)
-            self.order_map = OrderSpectrumStore(self.channels, self.map_bins)
-            self.overall = DecimatedSeries(len(self.channels))
-
-    def _sensor_problems(self, block, end_ns):
-        """Turn the comparator's sensor-health counters into per-channel problem intervals."""
-        for name in block.channels:
-            counters = self.comparator.health.counters(name)
-            counts = [counters[k] for k in HEALTH_KEYS]
-            before = self._health.get(name, [0] * len(HEALTH_KEYS))
-            for kind, now, was in zip(HEALTH_KEYS, counts, before):
-                if now > was:
-                    problems = self.coverage.sensor_problems.setdefault(name, {})
-                    problems.setdefault(kind, Intervals(join_ns=NS // 10)).add(
-                        block.stamp_ns, end_ns)
-            self._health[name] = counts
-
-    def _valid(self, point):
-        """Columns of an order point without a sensor problem during its revolutions."""
-        half_ns = int(0.5 * self.settings.order_tracking.revolutions * 60.0 /
-                      max(point.speed_rpm, 1e-9) * NS)
-        problems = self.coverage.sensor_problems
-        return np.array([not any(iv.overlaps(point.stamp_ns - half_ns, point.stamp_ns + half_ns)
-                                 for iv in problems.get(name, {}).values())
-                         for name in self.tracker.channels])
-
-    def _points(self, tracked):
-        """Add the order tracker's points and spectra to the bounded stores."""
-        if self.store is None:
-            return
-        if tracked.points:
-            valid = None if not self.coverage.sensor_problems else \
-                np.array([self._valid(point) for point in tracked.points])
-            self.store.add_points(tracked.points, self.tracker.channels, valid)
-        for spectrum in tracked.spectra:
-            self.order_map.add(spectrum, self.tracker.channels)
 
     # -- Rerun ------------------------------------------------------------
     def open_rerun(self, path):
@@ -568,23 +667,84 @@ class _Replay:
         if self.view is not None:
             self.view.close(timeout_s=60.0)
 
-    # -- results ----------------------------------------------------------
-    def result(self, provenance, counters, wall_s):
-        """Identify resonances, pair them with the predictions, return the ReplayResult."""
-        self._flush_speed()
-        store = self.store or OrderTrackStore(self.orders, (), self.speed_bins)
-        resonances = identify(store, self.settings.resonance)
+    def result(self, orders, provenance, counters, wall_s):
+        """Identify resonances in the OrderPart ``orders``, pair them, return the ReplayResult."""
+        resonances = identify(orders.store, self.settings.resonance)
         campbell = self.prediction.campbell
-        measured_range = tuple(self._speed_range) if self._last_speed else (0.0, 0.0)
         result = ReplayResult(
             self.prediction, resonances, [], [], self.events, self.comparator.statuses(),
-            store, self.order_map, self.cascade, self.speed,
-            self.overall or DecimatedSeries(0), self.channels, self.speed_bins,
-            self.time_at_speed, self.coverage, provenance, counters, measured_range, wall_s)
+            orders.store, orders.order_map, self.cascade, orders.speed,
+            self.overall or DecimatedSeries(0), self.channels, orders.speed_bins,
+            orders.time_at_speed_s, self.coverage, provenance, counters,
+            orders.speed_range_rpm, wall_s)
         result.comparisons, result.unpaired = compare(
             resonances, self.prediction.critical_speeds, campbell.operating_range_rpm,
-            measured_range, self.settings.resonance, result.time_between)
+            orders.speed_range_rpm, self.settings.resonance, result.time_between)
         return result
+
+
+def _pump(bag, codec, settings, on_speed, on_vibration, on_time=None):
+    """Return (IngestPump over a BagSource of ``bag``, list that receives the source)."""
+    box = []
+
+    def open_source():
+        box.append(BagSource(bag, rate=0.0, speed_topic=settings.speed_topic,
+                             vibration_topic=settings.vibration_topic))
+        return box[-1]
+
+    return IngestPump(open_source, BlockAssembler(codec), on_speed, on_vibration,
+                      on_time=on_time), box
+
+
+def _order_worker(conn, bag, codec, settings, orders):
+    """Second process: read ``bag`` into the _OrderReplay ``orders``; send back its OrderPart."""
+    try:
+        pump, _ = _pump(bag, codec, settings, orders.on_speed, orders.on_vibration)
+        while pump.step(timeout=0.0, batch=1024):
+            pass
+        conn.send(('ok', orders.part()))
+    except Exception as err:  # noqa: B902 - any failure goes back to the parent as text
+        conn.send(('error', f'{type(err).__name__}: {err}'))
+    finally:
+        conn.close()
+
+
+class _OrderProcess:
+    """Run the order-tracking side in a forked process reading the bag alongside."""
+
+    def __init__(self, bag, codec, settings, orders):
+        context = multiprocessing.get_context('fork')
+        self._conn, child = context.Pipe(duplex=False)
+        self._process = context.Process(target=_order_worker, name='replay-orders',
+                                        args=(child, bag, codec, settings, orders), daemon=True)
+        self._process.start()
+        child.close()
+
+    def part(self):
+        """Wait for the OrderPart (RotorModelError if the process failed)."""
+        try:
+            status, value = self._conn.recv()
+        except EOFError:
+            status, value = 'error', f'exit code {self._process.exitcode}'
+        self._process.join()
+        if status != 'ok':
+            raise RotorModelError(f'replay order tracking process failed: {value}')
+        return value
+
+    def close(self):
+        """Stop the process if it still runs (the replay failed)."""
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join()
+        self._conn.close()
+
+
+def _fan_out(*calls):
+    """Return one callback calling every one of ``calls`` with the same record."""
+    def call(record):
+        for each in calls:
+            each(record)
+    return call
 
 
 def replay(bag, rig_config, settings=ReplaySettings()):
@@ -594,7 +754,10 @@ def replay(bag, rig_config, settings=ReplaySettings()):
     ``bag`` a rosbag2 directory or its .db3 / .mcap file; ``rig_config`` a
     rig YAML path (or dict / RigConfig). A damaged bag is processed up to
     the damage (``coverage.damaged`` says where); a missing bag, or one
-    that gives no data at all, raises RotorModelError.
+    that gives no data at all, raises RotorModelError. With
+    ``settings.parallel`` (and where processes can fork) the order tracking
+    runs in a second process that reads the bag itself; the results are the
+    same as in one process.
     """
     start = time.perf_counter()
     if not Path(bag).exists():
@@ -610,50 +773,64 @@ def replay(bag, rig_config, settings=ReplaySettings()):
         provenance['config'] = {'path': str(rig_config), 'bytes': Path(rig_config).stat().st_size,
                                 'sha256': sha256_of(rig_config)}
     provenance['rig'] = rig.rig
-    state = _Replay(rig, prediction, settings)
-    if settings.rerun_path:
-        state.open_rerun(settings.rerun_path)
-    source_box = []
+    alarms = _AlarmReplay(prediction, settings)
+    orders = _OrderReplay(prediction, settings)
+    # Forked before any thread starts here (progress bar, Rerun).
+    worker = _OrderProcess(bag, codec, settings, orders) if settings.parallel and \
+        'fork' in multiprocessing.get_all_start_methods() else None
+    try:
+        if worker is None:
+            pump, source_box = _pump(bag, codec, settings,
+                                     _fan_out(alarms.on_speed, orders.on_speed),
+                                     _fan_out(alarms.on_vibration, orders.on_vibration),
+                                     alarms.on_time)
+        else:
+            pump, source_box = _pump(bag, codec, settings, alarms.on_speed,
+                                     alarms.on_vibration, alarms.on_time)
+        if settings.rerun_path:
+            alarms.open_rerun(settings.rerun_path)
+        _run_with_progress(pump, alarms.coverage, provenance, bag, settings.progress)
+        if alarms.coverage.last_ns is not None:
+            alarms.on_time(alarms.coverage.last_ns)
+        if pump.state == FAILED:
+            if alarms.coverage.first_ns is None:
+                raise RotorModelError(pump.error)
+            alarms.coverage.damaged = pump.error
+        part = orders.part() if worker is None else worker.part()
+    finally:
+        alarms.close_rerun()
+        if worker is not None:
+            worker.close()
+    source = source_box[-1] if source_box else None
+    comparator = alarms.comparator
+    counters = {'ingest': pump.counters.as_dict(),
+                'source_faults': dict(source.faults) if source else {},
+                'order_tracking': part.counters,
+                'comparator_blocks': comparator.blocks_processed,
+                'comparator_samples': comparator.samples_processed,
+                'events_dropped': alarms.events_dropped,
+                'stale_at_end': [s.source for s in comparator.statuses() if s.level == STALE],
+                'rerun_dropped': alarms.view.dropped if alarms.view else 0,
+                'processes': 1 if worker is None else 2}
+    return alarms.result(part, provenance, counters, time.perf_counter() - start)
 
-    def open_source():
-        source_box.append(BagSource(bag, rate=0.0, speed_topic=settings.speed_topic,
-                                    vibration_topic=settings.vibration_topic))
-        return source_box[-1]
 
-    pump = IngestPump(open_source, BlockAssembler(codec), state.on_speed, state.on_vibration,
-                      on_time=state.on_time)
+def _run_with_progress(pump, coverage, provenance, bag, progress):
+    """Run ``pump`` to its end with a tqdm bar of bag seconds on stderr."""
     span_ns = None
     if provenance['start_ns'] is not None:
         span_ns = max(provenance['end_ns'] - provenance['start_ns'], 1)
     bar = tqdm(total=round(span_ns / NS, 1) if span_ns else None, unit='s bag',
-               file=sys.stderr, disable=not settings.progress, desc=Path(bag).name,
+               file=sys.stderr, disable=not progress, desc=Path(bag).name,
                bar_format='{l_bar}{bar}| {n:.1f}/{total_fmt} s [{elapsed}<{remaining}]')
     shown = 0.0
     try:
         while pump.step(timeout=0.0, batch=256):
-            if state.coverage.last_ns is not None and state.coverage.first_ns is not None:
-                origin = provenance['start_ns'] or state.coverage.first_ns
-                now = round((state.coverage.last_ns - origin) / NS, 1)
+            if coverage.last_ns is not None and coverage.first_ns is not None:
+                origin = provenance['start_ns'] or coverage.first_ns
+                now = round((coverage.last_ns - origin) / NS, 1)
                 if now > shown:
                     bar.update(now - shown)
                     shown = now
     finally:
         bar.close()
-        state.close_rerun()
-    if state.coverage.last_ns is not None:
-        state.on_time(state.coverage.last_ns)
-    if pump.state == FAILED:
-        if state.coverage.first_ns is None:
-            raise RotorModelError(pump.error)
-        state.coverage.damaged = pump.error
-    source = source_box[-1] if source_box else None
-    counters = {'ingest': pump.counters.as_dict(),
-                'source_faults': dict(source.faults) if source else {},
-                'order_tracking': dict(state.tracker.counters),
-                'comparator_blocks': state.comparator.blocks_processed,
-                'comparator_samples': state.comparator.samples_processed,
-                'events_dropped': state.events_dropped,
-                'stale_at_end': [s.source for s in state.comparator.statuses()
-                                 if s.level == STALE],
-                'rerun_dropped': state.view.dropped if state.view else 0}
-    return state.result(provenance, counters, time.perf_counter() - start)

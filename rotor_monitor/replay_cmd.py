@@ -85,6 +85,9 @@ def register(subparsers):
     p.add_argument('--n-modes', type=int, default=16, help='tracked modes of the prediction')
     p.add_argument('--no-rerun', action='store_true', help='do not write replay.rrd')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
+    p.add_argument('--single-process', action='store_true',
+                   help='track orders in this process too (default: a second process '
+                        'reads the bag alongside; same results)')
     p.set_defaults(func=run)
 
 
@@ -105,7 +108,7 @@ def run(args):
         vibration_channels=tuple(args.vibration_channel), sample_rate_hz=args.sample_rate,
         speed_topic=args.speed_topic, vibration_topic=args.vibration_topic,
         rerun_path='' if args.no_rerun else str(outdir / 'replay.rrd'),
-        progress=not args.quiet)
+        progress=not args.quiet, parallel=not args.single_process)
     outdir.mkdir(parents=True, exist_ok=True)
     result = replay(args.bag, args.config, settings)
     doc = write_report(result, outdir)

@@ -350,7 +350,7 @@ class RerunView:
         rows.append(row_db)
         self.rec.log(f'waterfall/time/{name}', rr.Tensor(np.array(rows),
                                                          dim_names=['frame', 'frequency']))
-        rpm = out.orders[-1].speed_rpm if out.orders else math.nan
+        rpm = out.overall[-1][0].speed_rpm if out.overall and out.overall[-1] else math.nan
         if not math.isfinite(rpm) or self.speed_edges.size < 2:
             return
         grid = self._speed_waterfall.get(name)

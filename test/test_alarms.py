@@ -7,6 +7,7 @@ from rotor_monitor.alarms import (
     SetpointConfig, SpeedRate, VibrationLevelMonitor)
 from rotor_monitor.comparator import Comparator, ComparatorConfig
 from rotor_monitor.dsp import SpectrumConfig
+from rotor_monitor.prediction import ModeTable
 from rotor_monitor.records import (
     AlarmStatus, ERROR, OK, Prediction, SpeedSample, STALE, VibrationBlock, WARN)
 from scipy import signal
@@ -308,3 +309,75 @@ def test_bad_data_is_counted_and_never_trips_critical_speed():
     statuses = {s.source: s for s in comp.statuses()}
     assert statuses['critical_speed'].level == STALE
     assert statuses['sensor_health/de_z'].level == STALE
+
+
+def bad_data_run(comp):
+    """
+    Feed a run with NaN, clipped and flat blocks and a 1.2 s silence (STALE) to ``comp``.
+
+    Yields the ComparatorOutput list of each step (speed, block, clock tick).
+    """
+    comp.on_prediction(sample_prediction(48.0))
+    for k, (speed, block) in enumerate(resonance_blocks(90.0, 6.0, 1200.0)):
+        if k == 5:
+            block.samples = block.samples.copy()
+            block.samples[10, 0] = np.nan
+        if k == 8:
+            block.samples = np.clip(block.samples * 1e4, -490.3, 490.3)
+        if k == 11:
+            block.samples = np.zeros_like(block.samples)
+        if 14 <= k < 20:
+            yield [comp.tick(speed.stamp_ns)]
+            continue
+        yield [comp.on_speed(speed), comp.on_vibration(block), comp.tick(speed.stamp_ns)]
+
+
+def test_health_levels_kept_between_changes_equal_fresh_levels():
+    """The kept (source, level) list always equals the levels of freshly built statuses."""
+    comp = drift_comparator()
+    checked = 0
+    for _ in bad_data_run(comp):
+        kept = comp.health.levels(comp.channels)
+        fresh = [(s.source, s.level) for s in comp.health.statuses(comp.channels)]
+        assert kept == fresh
+        checked += 1
+    assert checked > 20
+    kinds = {e.source: e.level for e in comp.log}
+    assert kinds['sensor_health/de_y'] in (OK, WARN, STALE)
+
+
+def test_order_tracks_off_changes_no_alarm():
+    """Without the comparator's order amplitudes every event and level is the same."""
+    on, off = drift_comparator(), Comparator(
+        ComparatorConfig(spectrum=drift_comparator().config.spectrum,
+                         drift=drift_comparator().config.drift, order_tracks=False))
+    with_orders = [out for step in bad_data_run(on) for out in step]
+    without = [out for step in bad_data_run(off) for out in step]
+    assert [(e.stamp_ns, e.source, e.level, e.message) for e in on.log] == \
+        [(e.stamp_ns, e.source, e.level, e.message) for e in off.log]
+    assert len(on.log) > 5
+    assert any(out.orders for out in with_orders) and not any(out.orders for out in without)
+    levels_on = [o for out in with_orders for frame in out.overall for o in frame]
+    levels_off = [o for out in without for frame in out.overall for o in frame]
+    assert [o.velocity_rms_mm_s for o in levels_on] == [o.velocity_rms_mm_s for o in levels_off]
+    assert np.isfinite([o.amplitude_1x_mm_s for o in levels_on]).any()
+    assert np.isnan([o.amplitude_1x_mm_s for o in levels_off]).all()
+
+
+def test_mode_table_interpolates_as_np_interp():
+    """ModeTable.at equals np.interp of every mode, clamped outside the Campbell grid."""
+    speeds = np.array([0.0, 3000.0, 6000.0])
+    modes = [TrackedMode(0, 'lateral', 'forward', np.array([40.0, 50.0, 45.0]),
+                         np.array([0.02, 0.03, 0.01])),
+             TrackedMode(1, 'torsional', 'none', np.array([80.0, 80.5, 81.0]),
+                         np.array([0.05, 0.05, 0.04]))]
+    camp = CampbellResult(speeds, modes, [1.0], [], (600.0, 1800.0))
+    table = ModeTable(Prediction([], camp, 'test'))
+    for rpm in (-10.0, 0.0, 777.7, 3000.0, 4500.5, 6000.0, 1e6):
+        at = table.at(rpm)
+        for values, field in ((at.frequency_hz, 'frequency_hz'),
+                              (at.damping_ratio, 'damping_ratio')):
+            expected = [np.interp(rpm, speeds, getattr(m, field)) for m in modes]
+            np.testing.assert_allclose(values, expected, rtol=1e-13)
+        assert list(at.mode_index) == [0, 1] and at.family == ('lateral', 'torsional')
+    assert np.isnan(table.at(float('nan')).frequency_hz).all()

@@ -4,11 +4,16 @@ import math
 import numpy as np
 import pytest
 from rotor_monitor.dsp import (
-    band_rms, order_amplitudes, pick_peaks, segment_spectra, SpectrumConfig, StreamingSpectrum,
-    welch_psd)
+    band_weights, channel_spectra, order_amplitudes, pick_peaks, segment_spectra,
+    SpectrumConfig, StreamingSpectrum, welch_psd)
 from scipy import signal
 
 FS = 25600.0
+
+
+def band_rms(freqs_hz, psd, band_hz, quantity='acceleration'):
+    """RMS acceleration (m/s^2) or velocity (m/s) per channel through band_weights."""
+    return np.sqrt(band_weights(freqs_hz, band_hz) @ psd)[0 if quantity == 'acceleration' else 1]
 
 
 def test_sine_amplitude_and_rms_levels():
@@ -99,6 +104,28 @@ def test_peak_picking_interpolates_below_a_bin():
     df = FS / n
     assert np.all(np.abs(np.sort(f) - [123.4, 456.7]) < 0.1 * df)
     assert v[0] > v[1]
+    # Only the band counts: the stronger 123.4 Hz line is outside 200-1000 Hz.
+    f, _ = pick_peaks(freqs, a[:, 0], count=1, prominence_db=10, band_hz=(200, 1000))
+    assert f.size == 1 and abs(f[0] - 456.7) < 0.1 * df
+
+
+def test_band_weights_give_channel_spectra_levels():
+    """Channel-major spectra equal the sample-major ones; weights integrate the PSD band."""
+    rng = np.random.default_rng(11)
+    x = rng.standard_normal((3, 2048, 2))
+    freqs, amp, psd = segment_spectra(x, FS, 'hann')
+    freqs_cm, amp_cm, psd_cm = channel_spectra(np.swapaxes(x, 1, 2), FS, 'hann')
+    np.testing.assert_allclose(np.swapaxes(psd_cm, 1, 2), psd, rtol=1e-12)
+    np.testing.assert_allclose(np.swapaxes(amp_cm, 1, 2), amp, rtol=1e-12)
+    weights = band_weights(freqs, (100.0, 2000.0))
+    keep = (freqs >= 100.0) & (freqs <= 2000.0)
+    df = freqs[1] - freqs[0]
+    expected_acc = np.sqrt(psd[0][keep].sum(axis=0) * df)
+    expected_vel = np.sqrt((psd[0][keep] / ((2 * np.pi * freqs[keep]) ** 2)[:, None]).sum(
+        axis=0) * df)
+    acc, vel = np.sqrt(weights @ psd[0])
+    np.testing.assert_allclose(acc, expected_acc, rtol=1e-12)
+    np.testing.assert_allclose(vel, expected_vel, rtol=1e-12)
 
 
 def test_config_rejects_bad_settings():

@@ -6,6 +6,7 @@ its natural frequencies (and critical speeds) are about sqrt(1.05) higher;
 the replay must find the true rig's critical speeds within 2 % and report
 model errors of that size.
 """
+from dataclasses import replace
 import json
 import math
 import os
@@ -143,6 +144,32 @@ def test_alarm_history_is_the_comparator_core_history(clean):
     assert 'critical_pass' in kinds
 
 
+def assert_same_replay(one, other):
+    """Two ReplayResults of one bag have the same alarms, order tracks and resonances."""
+    assert [(e.stamp_ns, e.source, e.level, e.kind, e.message) for e in one.events] == \
+        [(e.stamp_ns, e.source, e.level, e.kind, e.message) for e in other.events]
+    for name in ('count', 'rpm_sum', 'vector_sum', 'modulus_sum'):
+        np.testing.assert_array_equal(getattr(one.store, name), getattr(other.store, name))
+    np.testing.assert_array_equal(one.order_map.amplitude_sum, other.order_map.amplitude_sum)
+    np.testing.assert_array_equal(one.time_at_speed_s, other.time_at_speed_s)
+    np.testing.assert_array_equal(one.cascade.amplitude_sum, other.cascade.amplitude_sum)
+    assert one.measured_range_rpm == other.measured_range_rpm
+    assert one.counters['order_tracking'] == other.counters['order_tracking']
+    assert [(c.status, c.measured and c.measured.rpm) for c in one.comparisons] == \
+        [(c.status, c.measured and c.measured.rpm) for c in other.comparisons]
+
+
+@pytest.mark.slow
+def test_one_process_gives_the_two_process_result(clean):
+    """Order tracking in this process instead of a second one, no .rrd: the same replay."""
+    result, _, _, bag = clean
+    single = replay(bag, CONFIG, ReplaySettings(comparator=SETTINGS.comparator, progress=False,
+                                                parallel=False))
+    assert result.counters['processes'] == 2 and single.counters['processes'] == 1
+    # With the .rrd the comparator also computed its order amplitudes: no alarm changes.
+    assert_same_replay(single, result)
+
+
 @pytest.mark.slow
 def test_report_files_hold_the_same_numbers(clean):
     """summary.json matches the result; report.html is self-contained; replay.rrd is readable."""
@@ -182,6 +209,8 @@ def test_gaps_dropout_and_truncated_end_are_reported(simulated, tmp_path):
     with open(os.path.join(bag, mcap), 'r+b') as stream:
         stream.truncate(int(size * 0.8))
     result = replay(bag, CONFIG, SETTINGS)
+    # The second process finds the dropout itself: its order tracks drop the same columns.
+    assert_same_replay(result, replay(bag, CONFIG, replace(SETTINGS, parallel=False)))
     doc = write_report(result, tmp_path / 'report')
     cov = doc['coverage']
     assert 'damaged' in cov['damaged'] and mcap in cov['damaged']
