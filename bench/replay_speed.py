@@ -39,6 +39,10 @@ START_NS = 1_767_225_600 * 1_000_000_000
 BLOCK = 4096
 CONFIG = os.path.join(ROOT, 'config', 'example_rig.yaml')
 MODES = ('read', 'comparator', 'replay', 'replay_one_process')
+# The bags' resonances: (order, critical rpm, damping ratio, displacement scale m, channel gains)
+RESONANCES = [(1.0, 2000.0, 0.03, 2e-6, (1.0, 0.5, 0.2, 0.1)),
+              (2.0, 1500.0, 0.04, 1e-6, (0.2, 0.3, 1.0, 0.8)),
+              (1.0, 4500.0, 0.05, 1e-6, (0.6, 1.0, 0.1, 0.3))]
 
 
 def write_bag(path, minutes, seed=0):
@@ -48,10 +52,6 @@ def write_bag(path, minutes, seed=0):
     duration = 60.0 * minutes
     rng = np.random.default_rng(seed)
     w0, w1 = 600.0 * math.pi / 30.0, 6000.0 * math.pi / 30.0
-    # (order, critical rpm, damping ratio, displacement scale m, channel gains)
-    modes = [(1.0, 2000.0, 0.03, 2e-6, (1.0, 0.5, 0.2, 0.1)),
-             (2.0, 1500.0, 0.04, 1e-6, (0.2, 0.3, 1.0, 0.8)),
-             (1.0, 4500.0, 0.05, 1e-6, (0.6, 1.0, 0.1, 0.3))]
 
     def speed(t):
         return w0 + (w1 - w0) * t / duration
@@ -70,7 +70,7 @@ def write_bag(path, minutes, seed=0):
                 next_tach += 0.01
             omega, theta = speed(t), angle(t)
             x = rng.normal(0.0, 0.05, (BLOCK, len(CHANNELS)))
-            for order, critical, zeta, scale, gains in modes:
+            for order, critical, zeta, scale, gains in RESONANCES:
                 r = omega * 30.0 / math.pi / critical
                 disp = scale * r ** 2 / (1.0 - r ** 2 + 2j * zeta * r)
                 acc = np.real(-(order * omega) ** 2 * disp * np.exp(1j * order * theta))
@@ -106,9 +106,11 @@ def child(bag, mode):
     else:
         result = replay(bag, CONFIG, ReplaySettings(progress=False, parallel=mode == 'replay'))
         items = result.coverage.blocks + result.coverage.speed_samples
+        found = [(r.order, r.rpm, r.amplification_factor) for r in result.resonances]
     wall = time.perf_counter() - start
     print(json.dumps({
         'wall_s': wall, 'imports_s': imports_s, 'items': items,
+        'resonances': found if mode.startswith('replay') else [],
         'maxrss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         'children_maxrss_mb': resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0}))
 
@@ -155,6 +157,11 @@ def main():
               f'peak RSS {rep["maxrss_mb"]:.0f} MB + {rep["children_maxrss_mb"]:.0f} MB '
               f'order process (one process {single["maxrss_mb"]:.0f} MB, read only '
               f'{runs["read"]["maxrss_mb"]:.0f} MB)')
+        print(f'{"":>14}identified (order rpm AF, true in brackets): ' + ', '.join(
+            f'{order:g}x {rpm:.0f} rpm AF {af:.1f}' + ''.join(
+                f' ({c:.0f}, {0.5 / z:.1f})' for o, c, z, _, _ in RESONANCES
+                if o == order and abs(rpm / c - 1.0) < 0.05)
+            for order, rpm, af in rep['resonances']))
     short, long_ = results['short'][1]['replay'], results['long'][1]['replay']
     print(f'peak RSS ratio {args.minutes:g} min / {args.short_minutes:g} min: '
           f'{long_["maxrss_mb"] / short["maxrss_mb"]:.2f} main, '

@@ -47,7 +47,8 @@ class OrderTrackingConfig:
     below it nothing is tracked; ``max_speed_gap_s`` a longer gap between
     speed samples restarts the angle (phase reference lost);
     ``direction_rate_rpm_s`` speed rate that separates run-up / coast-down
-    from steady running, smoothed over ``direction_time_constant_s``.
+    from steady running, smoothed over ``direction_time_constant_s`` (low:
+    a slow sweep, a few rpm/s, is still a pass through the criticals).
     """
 
     samples_per_rev: int = 64
@@ -57,7 +58,7 @@ class OrderTrackingConfig:
     spectrum_revolutions: int = 16
     min_speed_rpm: float = 60.0
     max_speed_gap_s: float = 1.0
-    direction_rate_rpm_s: float = 10.0
+    direction_rate_rpm_s: float = 1.0
     direction_time_constant_s: float = 2.0
 
     def __post_init__(self):

@@ -163,3 +163,25 @@ def test_speed_bins_and_store_track():
     rpm, amplitude, _ = store.track(1.0, 'a', ('run-up',))
     np.testing.assert_allclose(rpm, [1000.5, 2000.0])
     np.testing.assert_allclose(amplitude, [3.0, 1.0])
+
+
+@pytest.mark.parametrize('rate_rpm_s, expected', [(3.0, 'run-up'), (-3.0, 'coast-down'),
+                                                  (0.0, 'steady')])
+def test_slow_sweep_is_a_pass_not_steady_running(rate_rpm_s, expected):
+    """A 3 rpm/s sweep (a slow-roll run-up) is a pass; constant speed is steady running."""
+    tracker = OrderTracker([1.0])
+    rpm0, fs, block = 1800.0, 4096.0, 2048
+    directions = []
+    for k in range(30):  # 15 s
+        t = k * block / fs
+        for s in np.arange(t, t + block / fs, 0.01):
+            rpm = rpm0 + rate_rpm_s * s
+            theta = (rpm0 * s + 0.5 * rate_rpm_s * s * s) / RPM_PER_RAD_S
+            tracker.on_speed(SpeedSample(T0 + int(round(s * 1e9)), ('engine',),
+                                         np.array([rpm / RPM_PER_RAD_S]),
+                                         np.array([theta % (2 * math.pi)])))
+        x = np.random.default_rng(k).standard_normal((block, 1)).astype(np.float32)
+        directions += [p.direction for p in tracker.on_vibration(VibrationBlock(
+            T0 + int(round(t * 1e9)), fs, ('a',), x)).points]
+    later = directions[len(directions) // 2:]
+    assert len(later) > 100 and set(later) == {expected}
