@@ -27,6 +27,7 @@ import hashlib
 import math
 import multiprocessing
 from pathlib import Path
+import signal
 import sys
 import time
 
@@ -698,6 +699,8 @@ def _pump(bag, codec, settings, on_speed, on_vibration, on_time=None):
 
 def _order_worker(conn, bag, codec, settings, orders):
     """Second process: read ``bag`` into the _OrderReplay ``orders``; send back its OrderPart."""
+    # Ctrl-C is the parent's to handle (it stops this process): no second traceback here.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         pump, _ = _pump(bag, codec, settings, orders.on_speed, orders.on_vibration)
         while pump.step(timeout=0.0, batch=1024):
