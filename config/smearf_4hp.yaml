@@ -101,3 +101,6 @@ sensors:
   - {name: block_y, at: engine_block, direction: y}
   - {name: block_z, at: engine_block, direction: z}
   - {name: block_x, at: engine_block, direction: x}
+  # An accelerometer on the block's top face, front corner (assumed position): it also
+  # sees the block's pitch and yaw, as the hammer-test accelerometers did.
+  - {name: block_face_z, at: engine_block, direction: z, point: [2.30 m, 0.12 m, 0.28 m]}

@@ -227,15 +227,35 @@ class RotorModel:
         """Names of the configured sensors."""
         return [s.name for s in self.config.sensors]
 
-    def sensor_dof(self, name):
-        """Global DOF index that sensor ``name`` measures."""
+    def sensor_probe(self, name):
+        """
+        Return (dofs (k,) int, weights (k,)): sensor ``name`` reads sum(weights * q[dofs]).
+
+        A sensor at a shaft station or a body's CG is one DOF (weight 1); one
+        at a ``point`` of a body reads that point's motion u + θ × r along its
+        direction (r = point − CG, m), a combination of the body's six DOF.
+        """
         for i, s in enumerate(self.config.sensors):
-            if s.name == name:
-                if s.at in self._body_base:
-                    return self.dof(s.at, s.direction)
-                return 6 * self.node_of(s.at, f'sensors[{i}].at') + DIRECTIONS.index(
-                    s.direction)
+            if s.name != name:
+                continue
+            if s.at not in self._body_base:
+                return np.array([6 * self.node_of(s.at, f'sensors[{i}].at') +
+                                 DIRECTIONS.index(s.direction)]), np.ones(1)
+            body = self.config.body(s.at)
+            offset = np.zeros(3) if s.point is None else \
+                np.array(s.point) - np.array(body.center_of_gravity)
+            row = elements.rigid_point_map(offset)[DIRECTIONS.index(s.direction)]
+            used = np.flatnonzero(row)
+            return self._body_base[s.at] + used, row[used]
         raise RotorModelError(f'no sensor named {name!r}; sensors: {self.sensor_names}')
+
+    def sensor_dof(self, name):
+        """Global DOF index that sensor ``name`` measures (one DOF: not a body point)."""
+        dofs, weights = self.sensor_probe(name)
+        if dofs.size != 1 or weights[0] != 1.0:
+            raise RotorModelError(f'sensor {name!r} is at a point of a rigid body: it reads a '
+                                  'combination of DOF (use sensor_probe)')
+        return int(dofs[0])
 
     # -- assembly -------------------------------------------------------------
     def _assemble(self):

@@ -287,11 +287,19 @@ class Unbalance(_Strict):
 
 
 class Sensor(_Strict):
-    """A transducer at a shaft station or on a rigid body's CG, along one DOF direction."""
+    """
+    A transducer at a shaft station or on a rigid body, along one DOF direction.
+
+    On a body (``at`` its name) it measures at the CG, or at ``point``
+    ([x, y, z] in rig coordinates, like a mount's ``at``): the point moves
+    with the body as u + θ × r (r = point − CG), so an accelerometer on the
+    block's face also sees its pitch and yaw.
+    """
 
     name: str
     at: str
     direction: Literal['x', 'y', 'z', 'rx', 'ry', 'rz']
+    point: Optional[list[Length]] = Field(default=None, min_length=3, max_length=3)
     unbalance: list[Unbalance] = Field(default_factory=list)
 
 
@@ -336,6 +344,11 @@ class RigConfig(_Strict):
         for i, coupling in enumerate(self.couplings):
             if coupling.material is not None and coupling.material not in self.materials:
                 raise ValueError(f'couplings[{i}].material: {coupling.material!r} is not defined')
+        for i, sensor in enumerate(self.sensors):
+            if sensor.point is not None and sensor.at not in targets - {'ground'}:
+                raise ValueError(f'sensors[{i}].point: only a sensor on a rigid body has a '
+                                 f'point; at={sensor.at!r} is not a body (bodies: '
+                                 f'{sorted(targets - {"ground"})})')
         return self
 
     @staticmethod
@@ -350,6 +363,13 @@ class RigConfig(_Strict):
             if shaft.name == name:
                 return shaft
         raise RotorModelError(f'no shaft named {name!r}; shafts: {[s.name for s in self.shafts]}')
+
+    def body(self, name):
+        """Return the rigid body called ``name``."""
+        for body in self.bodies:
+            if body.name == name:
+                return body
+        raise RotorModelError(f'no body named {name!r}; bodies: {[b.name for b in self.bodies]}')
 
     def default_orders(self):
         """Engine orders + 1X (+ 2X, 4X with misaligned U-joints), ascending."""

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from rotor_model.errors import RotorModelError
-from rotor_model.forced import harmonic_response, resolve_dof, shaft_speed_ratio, SpeedTerms
+from rotor_model.forced import (
+    harmonic_response, output_matrix, selection_matrix, shaft_speed_ratio, SpeedTerms)
 from rotor_model.units import parse_quantity
 import scipy.sparse as sp
 
@@ -219,14 +220,16 @@ def engine_order_response(model, at, harmonics, speeds_rad_s, cylinders=None, st
     ratio = abs(shaft_speed_ratio(model, at))
     crank = model.dof(at, 'rx')
     links = torsional_links(model)
-    out_dofs = [resolve_dof(model, o) for o in outputs]
+    out_rows = output_matrix(model, outputs) if len(outputs) else \
+        sp.csr_matrix((0, model.ndof))
     link_dofs = sorted({d for link in links for d in (link.dof_a, link.dof_b)})
-    solve_dofs = link_dofs + out_dofs
+    # The link DOF (for the torques) then the outputs, one solve.
+    solve_rows = sp.vstack([selection_matrix(link_dofs, model.ndof), out_rows], format='csr')
     position = {d: k for k, d in enumerate(link_dofs)}
     K, C = sp.csr_matrix(model.K), sp.csr_matrix(model.C)
     orders = np.array(sorted(torques))
     torque = np.zeros((orders.size, speeds.size, len(links)), dtype=complex)
-    response = np.zeros((orders.size, speeds.size, len(out_dofs)), dtype=complex)
+    response = np.zeros((orders.size, speeds.size, out_rows.shape[0]), dtype=complex)
     terms = SpeedTerms(model.G, model.Krd, speeds)
     for o, order in enumerate(orders):
         force = np.zeros(model.ndof, dtype=complex)
@@ -236,7 +239,7 @@ def engine_order_response(model, at, harmonics, speeds_rad_s, cylinders=None, st
         omega = order * ratio * speeds
         if not np.any(force):
             continue
-        x = harmonic_response(model.M, model.C, model.K, force, omega, solve_dofs, terms)
+        x = harmonic_response(model.M, model.C, model.K, force, omega, solve_rows, terms)
         for k, link in enumerate(links):
             a, b = link.dof_a, link.dof_b
             dyn = K[a, b] + 1j * omega * C[a, b]

@@ -80,11 +80,23 @@ def _check_inputs(M, force, freqs_rad_s, outputs):
     if freqs.ndim != 1 or not np.all(np.isfinite(freqs)) or np.any(freqs < 0):
         raise RotorModelError(
             'freqs_rad_s: frequencies must be a 1-D array of finite values >= 0 rad/s')
+    if sp.issparse(outputs):
+        if outputs.ndim != 2 or outputs.shape[1] != ndof or outputs.shape[0] == 0:
+            raise RotorModelError(f'outputs: output matrix of shape {outputs.shape}; expected '
+                                  f'(n_out >= 1, {ndof})')
+        return force, freqs, sp.csr_matrix(outputs)
     outputs = np.atleast_1d(np.asarray(outputs, dtype=int))
     if outputs.size == 0 or outputs.min() < 0 or outputs.max() >= ndof:
         raise RotorModelError(
             f'outputs: DOF indices {outputs.tolist()} must lie in 0..{ndof - 1}')
-    return force, freqs, outputs
+    return force, freqs, selection_matrix(outputs, ndof)
+
+
+def selection_matrix(dofs, ndof):
+    """Return the output matrix (n, ndof) CSR that picks DOF ``dofs`` (n,) int."""
+    dofs = np.asarray(dofs, dtype=int)
+    return sp.csr_matrix((np.ones(dofs.size), (np.arange(dofs.size), dofs)),
+                         shape=(dofs.size, ndof))
 
 
 def _speeds(speed_terms, n_freq):
@@ -105,7 +117,8 @@ def harmonic_response(M, C, K, force, freqs_rad_s, outputs, speed_terms=None,
 
     M, C, K: sparse (ndof, ndof) (any scipy format); force: complex
     (ndof,) phasor in N or N·m; freqs_rad_s: (n_freq,) excitation
-    frequencies ω in rad/s; outputs: (n_out,) DOF indices; speed_terms:
+    frequencies ω in rad/s; outputs: (n_out,) DOF indices or an output
+    matrix (n_out, ndof) sparse (see :func:`output_matrix`); speed_terms:
     :class:`SpeedTerms` adding Ω·G to the damping and Ω·Krd to the
     stiffness (None: non-rotating). ``method='direct'`` factorizes the
     full sparse dynamic stiffness per frequency (exact); ``'modal'``
@@ -128,7 +141,7 @@ def harmonic_response(M, C, K, force, freqs_rad_s, outputs, speed_terms=None,
     if method == 'modal':
         return _modal_response(M, C, K, G, Krd, force, freqs, speeds, outputs, n_modes)
     indptr, indices, (m, c, k, g, krd) = _aligned([M, C, K, G, Krd])
-    response = np.empty((freqs.size, outputs.size), dtype=complex)
+    response = np.empty((freqs.size, outputs.shape[0]), dtype=complex)
     for i, (omega, speed) in enumerate(zip(freqs, speeds)):
         data = k + speed * krd - omega ** 2 * m + 1j * omega * (c + speed * g)
         Z = sp.csc_matrix((data, indices, indptr), shape=(ndof, ndof))
@@ -139,7 +152,7 @@ def harmonic_response(M, C, K, force, freqs_rad_s, outputs, speed_terms=None,
                 f'dynamic stiffness is singular at {omega / (2 * np.pi):.6g} Hz and speed '
                 f'{speed * 30 / np.pi:.6g} rpm (undamped resonance or unrestrained rigid-body '
                 'motion at 0 Hz); shift the frequency grid or add damping') from err
-        response[i] = x[outputs]
+        response[i] = outputs @ x
     return response
 
 
@@ -166,8 +179,8 @@ def _modal_response(M, C, K, G, Krd, force, freqs, speeds, outputs, n_modes):
     reduced = [basis.T @ (mat @ basis) for mat in (M, C, K, G, Krd)]
     m, c, k, g, krd = reduced
     f = basis.T @ force
-    out_rows = basis[outputs]
-    response = np.empty((freqs.size, outputs.size), dtype=complex)
+    out_rows = outputs @ basis
+    response = np.empty((freqs.size, outputs.shape[0]), dtype=complex)
     for i, (omega, speed) in enumerate(zip(freqs, speeds)):
         Z = k + speed * krd - omega ** 2 * m + 1j * omega * (c + speed * g)
         response[i] = out_rows @ np.linalg.solve(Z, f)
@@ -192,23 +205,44 @@ def convert_kind(receptance, freqs_rad_s, kind):
 
 def resolve_dof(model, spec):
     """
-    DOF index of ``spec``: an int, a sensor name, or ``'STATION:DIR'``.
+    Return (dofs (k,), weights (k,)) that ``spec`` reads: sum(weights * q[dofs]).
 
-    DIR is one of y, rz, z, ry, x, rx (the core DOF names).
+    ``spec``: a DOF index, a sensor name (a sensor at a point of a rigid
+    body reads several DOF, see ``RotorModel.sensor_probe``) or
+    ``'STATION:DIR'`` with DIR one of y, rz, z, ry, x, rx (the core DOF names).
     """
     if isinstance(spec, (int, np.integer)):
         if not 0 <= int(spec) < model.ndof:
             raise RotorModelError(f'DOF index {spec} outside 0..{model.ndof - 1}')
-        return int(spec)
+        return np.array([int(spec)]), np.ones(1)
     spec = str(spec).strip()
     if spec in model.sensor_names:
-        return model.sensor_dof(spec)
+        return model.sensor_probe(spec)
     if ':' not in spec:
         raise RotorModelError(
             f'{spec!r} is neither a sensor of the config ({", ".join(model.sensor_names)}) '
             'nor STATION:DIR (for example "shaft@120 mm:y")')
     station, direction = spec.rsplit(':', 1)
-    return model.dof(station.strip(), direction.strip())
+    return np.array([model.dof(station.strip(), direction.strip())]), np.ones(1)
+
+
+def output_matrix(model, specs):
+    """
+    Return the output matrix (n_out, ndof) CSR of ``specs`` (see :func:`resolve_dof`).
+
+    Row i maps the DOF vector to output i; by reciprocity its transpose is
+    the load vector of a unit force along that output. An output matrix
+    given as ``specs`` is returned as it is.
+    """
+    if sp.issparse(specs):
+        return sp.csr_matrix(specs)
+    rows = [resolve_dof(model, spec) for spec in specs]
+    if not rows:
+        raise RotorModelError('outputs: give at least one DOF, sensor or STATION:DIR')
+    row_index = np.concatenate([np.full(d.size, i) for i, (d, _) in enumerate(rows)])
+    return sp.csr_matrix((np.concatenate([w for _, w in rows]),
+                          (row_index, np.concatenate([d for d, _ in rows]))),
+                         shape=(len(rows), model.ndof))
 
 
 def stations_of(config, specs):
@@ -236,17 +270,19 @@ def frf(model, input_dof, output_dofs, freqs_hz, speed_rad_s=0.0, kind='receptan
     Frequency response functions of a built model at a fixed running speed.
 
     input_dof: DOF index, sensor name or 'STATION:DIR' where a unit
-    force (N) or moment (N·m) acts; output_dofs: sequence of the same;
+    force (N) or moment (N·m) acts (at a body point: its force and
+    moment about the CG); output_dofs: sequence of the same or an output
+    matrix;
     freqs_hz: (n_freq,) excitation frequencies in Hz; speed_rad_s: the
     reference running speed (independent of the excitation frequency).
     kind: receptance (m/N), mobility (m/s/N) or accelerance (m/s²/N).
     Returns complex (n_freq, n_out).
     """
-    inp = resolve_dof(model, input_dof)
-    outs = [resolve_dof(model, o) for o in output_dofs]
+    outs = output_matrix(model, output_dofs)
     omega = 2 * np.pi * np.atleast_1d(np.asarray(freqs_hz, dtype=float))
     force = np.zeros(model.ndof, dtype=complex)
-    force[inp] = 1.0
+    dofs, weights = resolve_dof(model, input_dof)
+    force[dofs] = weights
     terms = SpeedTerms(model.G, model.Krd, float(speed_rad_s))
     H = harmonic_response(model.M, model.C, model.K, force, omega, outs, terms,
                           method=method, n_modes=n_modes)
@@ -309,7 +345,7 @@ def unbalance_response(model, unbalances, speeds_rad_s, output_dofs, method='dir
     or (station, me_kg_m, phase_rad) tuples, all on shafts of the same |speed_ratio| r (their
     responses are then at the one frequency ω = |r|·Ω and add as
     phasors); speeds_rad_s: (n_speed,) reference speeds Ω; output_dofs:
-    DOF indices, sensor names or 'STATION:DIR'. The gyroscopic and
+    DOF indices, sensor names or 'STATION:DIR', or an output matrix. The gyroscopic and
     rotating-damping terms are taken at the same Ω (model.system(Ω)).
     Phase convention: see :func:`unbalance_force`.
     """
@@ -327,7 +363,7 @@ def unbalance_response(model, unbalances, speeds_rad_s, output_dofs, method='dir
     speeds = np.atleast_1d(np.asarray(speeds_rad_s, dtype=float))
     if np.any(speeds <= 0) or not np.all(np.isfinite(speeds)):
         raise RotorModelError('speeds: unbalance response needs finite speeds > 0 rad/s')
-    outs = [resolve_dof(model, o) for o in output_dofs]
+    outs = output_matrix(model, output_dofs)
     # Load per unit ω²: the Ω² growth is applied after the solve.
     per_omega2 = sum(unbalance_force(model, u.station, u.me_kg_m, u.phase_rad, 1.0 / ratio)
                      for u in items)

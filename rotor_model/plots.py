@@ -1,4 +1,6 @@
-"""Campbell diagram plot (report figs. 18 and 22)."""
+"""Campbell diagram plot (report figs. 18 and 22) and shared figure helpers."""
+import textwrap
+
 import matplotlib
 
 matplotlib.use('Agg')
@@ -8,6 +10,11 @@ from rotor_model.errors import RotorModelError  # noqa: E402
 FAMILY_COLOURS = {'lateral': 'tab:blue', 'torsional': 'tab:red', 'axial': 'tab:green',
                   'body': 'tab:purple', 'coupled': 'tab:orange', 'rigid': 'grey'}
 WHIRL_STYLES = {'forward': '-', 'backward': '--', 'none': '-.'}
+
+
+def wrapped(title, width=90):
+    """Return ``title`` broken into lines of at most ``width`` characters (long rig names)."""
+    return '\n'.join(textwrap.fill(line, width) for line in str(title).split('\n'))
 
 
 def plot_campbell(result, path, title=''):
@@ -50,7 +57,7 @@ def plot_campbell(result, path, title=''):
     ax.set_ylim(0, top)
     ax.set_xlabel('reference shaft speed (rpm)')
     ax.set_ylabel('natural frequency (Hz)')
-    ax.set_title(f'Campbell diagram — {title}' if title else 'Campbell diagram')
+    ax.set_title(wrapped(f'Campbell diagram — {title}' if title else 'Campbell diagram'))
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path)

@@ -7,7 +7,7 @@ with its frequency in Hz and in rpm (cycles per minute), family and whirl.
 """
 import numpy as np
 from rotor_model.config import DIRECTIONS
-from rotor_model.plots import FAMILY_COLOURS, plt, save_figure
+from rotor_model.plots import FAMILY_COLOURS, plt, save_figure, wrapped
 
 _Y, _RZ, _Z, _RY, _X, _RX = range(6)
 # Torsion is drawn as the rim displacement at this radius (m), comparable with translations.
@@ -107,7 +107,7 @@ def plot_mode_shapes(model, found, path, title='', speed_rpm=0.0):
     axes[-1, 0].set_xlabel('axial position x (m)   — y plane, -- z plane, bold: engine block')
     axes[-1, 1].set_xlabel('axial position x (m)')
     heading = f'Mode shapes at {speed_rpm:g} rpm'
-    fig.suptitle(f'{heading} — {title}' if title else heading)
+    fig.suptitle(wrapped(f'{heading} — {title}' if title else heading))
     fig.tight_layout()
     save_figure(fig, path)
 

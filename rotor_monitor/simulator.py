@@ -34,7 +34,8 @@ import numpy as np
 from rotor_model.assembly import build_model
 from rotor_model.config import load_config
 from rotor_model.errors import RotorModelError
-from rotor_model.forced import harmonic_response, SpeedTerms, Unbalance, unbalance_response
+from rotor_model.forced import (
+    harmonic_response, output_matrix, SpeedTerms, Unbalance, unbalance_response)
 from rotor_model.modal import modes
 from rotor_model.units import parse_quantity
 from rotor_monitor.can_codec import ChannelMap
@@ -214,7 +215,8 @@ class RigSimulator:
         self.sensors = tuple(self.truth.sensor_names)
         if not self.sensors:
             raise RotorModelError('config has no sensors: add sensors (name, at, direction)')
-        self.sensor_dofs = np.array([self.truth.sensor_dof(s) for s in self.sensors])
+        # (n_sensors, ndof): a sensor at a point of the block reads u + θ × r of its DOF.
+        self.sensor_matrix = output_matrix(self.truth, self.sensors)
         self._modes = {}
 
     def _unbalance_groups(self, omega_max):
@@ -254,7 +256,7 @@ class RigSimulator:
         model = self.truth
         tables = {}
         for ratio, unbalances in self._unbalance_groups(omega.max()).items():
-            x = unbalance_response(model, unbalances, omega, list(self.sensor_dofs))
+            x = unbalance_response(model, unbalances, omega, self.sensor_matrix)
             tables[ratio] = -((ratio * omega) ** 2)[:, None] * x
         force = self._engine_force()
         for order in self.config.analysis_orders:
@@ -262,7 +264,7 @@ class RigSimulator:
                 continue
             terms = SpeedTerms(model.G, model.Krd, omega)
             x = harmonic_response(model.M, model.C, model.K, force, order * omega,
-                                  self.sensor_dofs, terms)
+                                  self.sensor_matrix, terms)
             tables[order] = -((order * omega) ** 2)[:, None] * x
         return tables
 
@@ -319,7 +321,7 @@ class RigSimulator:
             return out
         freq = np.array([[m.frequency_hz for m in ms[:count]] for ms in per_knot])
         zeta = np.array([[max(m.damping_ratio, 1e-3) for m in ms[:count]] for ms in per_knot])
-        shape = np.abs(np.array([[m.shape[self.sensor_dofs] for m in ms[:count]]
+        shape = np.abs(np.array([[self.sensor_matrix @ m.shape for m in ms[:count]]
                                  for ms in per_knot]))
         noise = rng.standard_normal((count, t.size))
         for r in range(count):

@@ -123,3 +123,54 @@ def test_rigid_body_matrices_match_hand_assembly():
     np.testing.assert_allclose(model.M.toarray()[np.ix_(order, order)], mass, atol=1e-12)
     np.testing.assert_allclose(model.K.toarray()[np.ix_(order, order)], stiffness,
                                rtol=1e-12, atol=1e-6)
+
+
+POINT = (1.05, -0.08, 0.25)  # an accelerometer on the block's face, away from the CG
+
+
+def point_sensor_rig():
+    """Return the block on its mounts with accelerometers at POINT (x, y, z) and the CG (y)."""
+    rig = body_rig()
+    rig['sensors'] = [{'name': f'face_{a}', 'at': 'engine_block', 'direction': a,
+                       'point': [f'{1000 * v:g} mm' for v in POINT]} for a in AXES]
+    rig['sensors'].append({'name': 'cg_y', 'at': 'engine_block', 'direction': 'y'})
+    return rig
+
+
+def test_body_point_sensor_reads_u_plus_theta_cross_r():
+    """Sensors at a point of the block read [I, -[r]x] of the hand solution; reciprocity holds."""
+    from rotor_model.forced import frf
+    model = build_model(load_config(point_sensor_rig()))
+    mass, stiffness = hand_matrices()
+    freqs = np.array([3.0, 17.0, 41.0])
+    point = np.hstack([np.eye(3), -skew(np.subtract(POINT, CG))])
+    unit_y = np.zeros(6)
+    unit_y[1] = 1.0
+    expected = np.array([point @ la.solve(stiffness - (2 * math.pi * f) ** 2 * mass, unit_y)
+                         for f in freqs])
+    ours = frf(model, 'cg_y', ['face_x', 'face_y', 'face_z'], freqs)
+    np.testing.assert_allclose(ours.real, expected, rtol=1e-9, atol=1e-15)
+    # A unit force at the point (its moment about the CG included) seen at the CG: H^T.
+    back = frf(model, 'face_z', ['cg_y'], freqs)
+    np.testing.assert_allclose(back[:, 0], ours[:, 2], rtol=1e-9)
+    # Pitch and yaw show at the point but not in the CG's translation alone.
+    assert np.all(np.abs(ours[:, 1] - frf(model, 'cg_y', ['cg_y'], freqs)[:, 0]) > 0)
+
+
+def test_body_point_sensor_errors_name_the_field():
+    """A point on a shaft sensor, or a single DOF asked of a point sensor, says what to do."""
+    import pytest
+    from rotor_model.errors import RotorModelError
+    rig = point_sensor_rig()
+    model = build_model(load_config(rig))
+    with pytest.raises(RotorModelError, match="sensor 'face_y' is at a point of a rigid body"):
+        model.sensor_dof('face_y')
+    assert model.sensor_dof('cg_y') == model.dof('engine_block', 'y')
+    rig['shafts'] = [{'name': 's', 'material': 'steel', 'sections': [
+        {'length': 0.5, 'outer_diameter': 0.05}]}]
+    rig['materials'] = {'steel': {'E': 2.1e11, 'G': 8.1e10, 'density': 7850}}
+    rig['sensors'].append({'name': 'shaft_y', 'at': 's@0.1 m', 'direction': 'y',
+                           'point': [0, 0, 0]})
+    with pytest.raises(RotorModelError, match=r'sensors\[4\]\.point: only a sensor on a rigid '
+                                              r"body has a point; at='s@0.1 m'"):
+        load_config(rig)

@@ -60,7 +60,7 @@ def plot_torque(result, path, title):
     """Total torque per segment and per-order torque of the worst segment, PNG."""
     import matplotlib
     matplotlib.use('Agg')
-    from rotor_model.plots import plt, save_figure
+    from rotor_model.plots import plt, save_figure, wrapped
     segments = result.segment_torque_nm()
     totals = {s: t.sum(axis=0) for s, t in segments.items()}
     worst = max(totals, key=lambda s: totals[s].max())
@@ -70,7 +70,7 @@ def plot_torque(result, path, title):
     top.set_ylabel('vibratory torque, sum of orders [N·m 0-pk]')
     top.legend(fontsize=7, ncol=3)
     top.grid(True, which='both', alpha=0.3)
-    top.set_title(title, fontsize=10)
+    top.set_title(wrapped(title), fontsize=10)
     for o, order in enumerate(result.orders):
         bottom.plot(result.speeds_rpm, segments[worst][o], lw=1.2, label=f'{order:g} EO')
     bottom.set_ylabel(f'{worst} torque per order [N·m 0-pk]')

@@ -51,7 +51,7 @@ def plot_bode(freq_hz, responses, kind, path, title):
     """Magnitude (log) and phase against frequency of complex FRFs {label: (n,)}, PNG."""
     import matplotlib
     matplotlib.use('Agg')
-    from rotor_model.plots import plt, save_figure
+    from rotor_model.plots import plt, save_figure, wrapped
     fig, (mag, pha) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
                                    gridspec_kw={'height_ratios': [3, 1]})
     for label, h in responses.items():
@@ -60,7 +60,7 @@ def plot_bode(freq_hz, responses, kind, path, title):
     mag.set_ylabel(f'|{kind}| [{FRF_UNITS[kind]}]')
     mag.grid(True, which='both', alpha=0.3)
     mag.legend(fontsize=8)
-    mag.set_title(title, fontsize=10)
+    mag.set_title(wrapped(title), fontsize=10)
     pha.set_ylim(-180, 180)
     pha.set_yticks([-180, -90, 0, 90, 180])
     pha.set_ylabel('phase [deg]')

@@ -67,8 +67,7 @@ def sweep_document(result, sensitivity):
 
 def plot_sweep(result, path, title=''):
     """Frequency of every tracked mode against the parameter (PNG), figs. 16-17 style."""
-    from rotor_model.plots import FAMILY_COLOURS, plt
-    from rotor_model.plots import save_figure
+    from rotor_model.plots import FAMILY_COLOURS, plt, save_figure, wrapped
     fig, ax = plt.subplots(figsize=(8, 5.5), dpi=110)
     sensitive = result.sensitive()
     for j in range(result.frequency_hz.shape[1]):
@@ -84,7 +83,8 @@ def plot_sweep(result, path, title=''):
     ax.legend(handles=handles, fontsize=8)
     ax.set_xlabel(result.path)
     ax.set_ylabel('natural frequency (Hz)')
-    ax.set_title(f'Parameter sweep — {title}' if title else 'Parameter sweep', fontsize=9)
+    ax.set_title(wrapped(f'Parameter sweep — {title}' if title else 'Parameter sweep', 100),
+                 fontsize=9)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path)

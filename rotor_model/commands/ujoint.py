@@ -5,6 +5,7 @@ import numpy as np
 from rotor_model.commands import format_table, load_model, parse_range, print_json, \
     RPM_PER_RAD_S
 from rotor_model.errors import RotorModelError
+from rotor_model.forced import output_matrix
 from rotor_model.ujoint import chain_harmonics, chain_kinematics, fluctuation_sweep
 from rotor_model.ujoint_dynamics import build_ujoint_model, driveline_kinematics, modal_basis, \
     torsional_criticals
@@ -62,8 +63,10 @@ def response_records(model, reduced, speed):
     """Order amplitudes (SI) at every sensor from the eq. 5 steady state at ``speed`` rad/s."""
     if not model.sensor_names:
         return []
-    dofs = [model.sensor_dof(name) for name in model.sensor_names]
+    rows = output_matrix(model, model.sensor_names).tocsc()
+    dofs = np.unique(rows.indices)  # every DOF a sensor reads (a body point reads several)
     _, q = reduced.response(speed, dofs=dofs)
+    q = q @ rows[:, dofs].T.toarray()
     spectrum = np.fft.rfft(q, axis=0) / q.shape[0]
     records = []
     for j, name in enumerate(model.sensor_names):

@@ -85,7 +85,7 @@ def plot_runup(speeds_rpm, responses, peaks, op_rpm, path, title):
     """Bode (0-pk amplitude, phase) and polar plots of {sensor: (n,) complex}, PNG."""
     import matplotlib
     matplotlib.use('Agg')
-    from rotor_model.plots import plt, save_figure
+    from rotor_model.plots import plt, save_figure, wrapped
     fig = plt.figure(figsize=(12, 6.5))
     amp_ax = fig.add_subplot(2, 2, 1)
     pha_ax = fig.add_subplot(2, 2, 3, sharex=amp_ax)
@@ -108,7 +108,7 @@ def plot_runup(speeds_rpm, responses, peaks, op_rpm, path, title):
     amp_ax.set_ylabel('displacement 0-pk [µm]\n(pk-pk = 2 x 0-pk)')
     amp_ax.legend(fontsize=8)
     amp_ax.grid(True, alpha=0.3)
-    amp_ax.set_title(title, fontsize=10)
+    amp_ax.set_title(wrapped(title), fontsize=10)
     pha_ax.set_ylabel('phase [deg]')
     pha_ax.set_ylim(-180, 180)
     pha_ax.set_yticks([-180, -90, 0, 90, 180])
