@@ -697,15 +697,20 @@ def _pump(bag, codec, settings, on_speed, on_vibration, on_time=None):
                       on_time=on_time), box
 
 
+def _track_orders(bag, codec, settings, orders):
+    """Read ``bag`` into the _OrderReplay ``orders``; return its OrderPart."""
+    pump, _ = _pump(bag, codec, settings, orders.on_speed, orders.on_vibration)
+    while pump.step(timeout=0.0, batch=1024):
+        pass
+    return orders.part()
+
+
 def _order_worker(conn, bag, codec, settings, orders):
-    """Second process: read ``bag`` into the _OrderReplay ``orders``; send back its OrderPart."""
+    """Second process: :func:`_track_orders`, the OrderPart sent back through ``conn``."""
     # Ctrl-C is the parent's to handle (it stops this process): no second traceback here.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        pump, _ = _pump(bag, codec, settings, orders.on_speed, orders.on_vibration)
-        while pump.step(timeout=0.0, batch=1024):
-            pass
-        conn.send(('ok', orders.part()))
+        conn.send(('ok', _track_orders(bag, codec, settings, orders)))
     except Exception as err:  # noqa: B902 - any failure goes back to the parent as text
         conn.send(('error', f'{type(err).__name__}: {err}'))
     finally:
@@ -728,7 +733,9 @@ class _OrderProcess:
         try:
             status, value = self._conn.recv()
         except EOFError:
-            status, value = 'error', f'exit code {self._process.exitcode}'
+            self._process.join()
+            status = 'error'
+            value = f'it ended without a result (exit code {self._process.exitcode})'
         self._process.join()
         if status != 'ok':
             raise RotorModelError(f'replay order tracking process failed: {value}')
@@ -778,6 +785,7 @@ def replay(bag, rig_config, settings=ReplaySettings()):
     provenance['rig'] = rig.rig
     alarms = _AlarmReplay(prediction, settings)
     orders = _OrderReplay(prediction, settings)
+    order_error = ''
     # Forked before any thread starts here (progress bar, Rerun).
     worker = _OrderProcess(bag, codec, settings, orders) if settings.parallel and \
         'fork' in multiprocessing.get_all_start_methods() else None
@@ -799,7 +807,17 @@ def replay(bag, rig_config, settings=ReplaySettings()):
             if alarms.coverage.first_ns is None:
                 raise RotorModelError(pump.error)
             alarms.coverage.damaged = pump.error
-        part = orders.part() if worker is None else worker.part()
+        if worker is None:
+            part = orders.part()
+        else:
+            try:
+                part = worker.part()
+            except RotorModelError as err:
+                # Nothing is lost to a failed helper: the order tracking reads the bag again here.
+                print(f'replay: {err}; tracking the orders in this process instead',
+                      file=sys.stderr)
+                order_error = str(err)
+                part = _track_orders(bag, codec, settings, _OrderReplay(prediction, settings))
     finally:
         alarms.close_rerun()
         if worker is not None:
@@ -814,7 +832,8 @@ def replay(bag, rig_config, settings=ReplaySettings()):
                 'events_dropped': alarms.events_dropped,
                 'stale_at_end': [s.source for s in comparator.statuses() if s.level == STALE],
                 'rerun_dropped': alarms.view.dropped if alarms.view else 0,
-                'processes': 1 if worker is None else 2}
+                'processes': 1 if worker is None else 2,
+                'order_process_error': order_error}
     return alarms.result(part, provenance, counters, time.perf_counter() - start)
 
 

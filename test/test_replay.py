@@ -171,6 +171,18 @@ def test_one_process_gives_the_two_process_result(clean):
 
 
 @pytest.mark.slow
+def test_a_failed_order_process_loses_nothing(clean, monkeypatch, capsys):
+    """If the second process dies, the orders are tracked in this one: the same replay."""
+    import rotor_monitor.replay as replay_module
+    result, _, _, bag = clean
+    monkeypatch.setattr(replay_module, '_order_worker', lambda *args: os._exit(3))
+    again = replay(bag, CONFIG, ReplaySettings(comparator=SETTINGS.comparator, progress=False))
+    assert 'exit code 3' in again.counters['order_process_error']
+    assert 'tracking the orders in this process instead' in capsys.readouterr().err
+    assert_same_replay(again, result)
+
+
+@pytest.mark.slow
 def test_report_files_hold_the_same_numbers(clean):
     """summary.json matches the result; report.html is self-contained; replay.rrd is readable."""
     result, doc, root, bag = clean
