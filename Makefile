@@ -27,7 +27,8 @@ $(STAMP): setup.py setup.cfg package.xml
 test: $(STAMP)
 	$(BIN)/python -m pytest -q test
 
-# The live demo: simulator -> virtual CAN -> ingest -> model + comparator nodes, Rerun .rrd;
+# The live demo: simulator -> virtual CAN -> ingest -> model + comparator nodes, Rerun .rrd,
+# then the post-test replay of its saved bus traffic (demo_report/report.html);
 # plus the example rig's Campbell diagram as a PNG.
 demo: $(STAMP)
 	$(BIN)/rotor-model campbell config/example_rig.yaml --plot campbell.png
@@ -38,4 +39,4 @@ bench: $(STAMP)
 	for script in bench/*.py; do echo "== $$script"; $(BIN)/python $$script || exit 1; done
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info demo_bag demo_report

@@ -6,7 +6,11 @@ ingest_node decodes them (config/rig.dbc), model_node publishes the
 predicted critical speeds, comparator_node raises the alarms and writes the
 Rerun dashboard to ``demo.rrd``. The terminal shows the predicted critical
 speeds, then every alarm level change and critical-speed event as the
-run-up approaches, passes and dwells at them, then a summary. The default
+run-up approaches, passes and dwells at them, then a summary. After the run
+the bus traffic is saved as a bag (``demo_bag``, the ros2_socketcan frames
+a CAN logger of the cell records) and replayed against the predictions
+(``rotor-monitor replay``): ``demo_report/report.html`` shows where the
+"true rig" had its critical speeds and how far the model is off. The default
 profile (:data:`DEFAULT_PROFILE`, 75 s at real time) runs up at 150-170
 rpm/s with a 15 s hold at one predicted critical speed (passes, one dwell
 ERROR), then coasts down; the run ends by itself. DDS stays on this host
@@ -62,6 +66,12 @@ def register(subparsers):
     parser.add_argument('--rate', type=float, default=1.0,
                         help='playback speed: 1 = real time (default), 2 = twice as fast')
     parser.add_argument('--rrd', default='demo.rrd', help='dashboard file (default demo.rrd)')
+    parser.add_argument('--bag', default='demo_bag',
+                        help='save the bus traffic to this bag directory (default demo_bag)')
+    parser.add_argument('--report', default='demo_report',
+                        help='post-test replay report directory (default demo_report)')
+    parser.add_argument('--no-report', action='store_true',
+                        help='no bag and no post-test replay')
     parser.add_argument('--no-viewer', action='store_true',
                         help='never open the Rerun viewer, even with a display')
     parser.set_defaults(func=handler)
@@ -183,7 +193,7 @@ def handler(args):
         bus = open_bus(f'virtual:{channel}')
         try:
             send_start = time.monotonic()
-            send_frames(bus, frames, args.rate)
+            sent = send_frames(bus, frames, args.rate)
             late_s = time.monotonic() - send_start - run.profile.duration_s / max(args.rate, 1e-9)
         finally:
             bus.shutdown()
@@ -215,4 +225,33 @@ def handler(args):
     if counters.frames == 0:
         print('rotor-monitor demo: no CAN frame reached the ingest node', file=sys.stderr)
         return 1
+    if not args.no_report:
+        post_test_replay(args, frames[:sent], channel_map)
     return 0
+
+
+def post_test_replay(args, frames, channel_map):
+    """Save the sent frames as a bag (as a CAN logger would) and replay it into a report."""
+    from pathlib import Path
+    from rotor_model.errors import RotorModelError
+    from rotor_monitor.bag_writer import BagRecorder
+    from rotor_monitor.replay import replay, ReplaySettings
+    from rotor_monitor.replay_cmd import print_summary
+    from rotor_monitor.report import write_report
+    from rotor_monitor.simulate_cmd import ingest_parameters
+    bag, outdir = Path(args.bag).resolve(), Path(args.report).resolve()
+    if bag.exists():
+        if not (bag / 'metadata.yaml').is_file():
+            raise RotorModelError(f'--bag {bag}: exists and is not a bag; give another directory')
+        shutil.rmtree(bag)  # the bag of an earlier demo run
+    with BagRecorder(bag, 'mcap') as recorder:
+        for msg in frames:
+            recorder.write(msg)
+    print(f'\nBus traffic saved as the bag {bag} ({len(frames)} frames); replaying it against '
+          'the predictions:', flush=True)
+    params = ingest_parameters(channel_map)
+    result = replay(bag, args.config, ReplaySettings(
+        speed_channels=tuple(params['speed_channels']),
+        vibration_channels=tuple(params['vibration_channels']),
+        sample_rate_hz=params['sample_rate'], rerun_path=str(outdir / 'replay.rrd')))
+    print_summary(write_report(result, outdir), outdir)

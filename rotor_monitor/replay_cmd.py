@@ -121,12 +121,12 @@ def run(args):
         else:
             with open(args.calibrate_out, 'w') as stream:
                 yaml.safe_dump(calibration, stream, sort_keys=False)
-    _print_summary(doc, outdir)
+    print_summary(doc, outdir)
     return 0
 
 
-def _print_summary(doc, outdir):
-    """Print the critical-speed table and what was missing."""
+def print_summary(doc, outdir):
+    """Print a replay report's critical-speed table and what was missing (``doc`` its summary)."""
     rep = doc['replay']
     print(f'{doc["rig"]}: {rep["data_s"]:.1f} s of data in {rep["wall_s"]:.1f} s '
           f'({rep["real_time_factor"]:.0f}x real time)')

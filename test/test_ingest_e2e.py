@@ -7,6 +7,7 @@ for each (recognised as a run-up pass, never a dwell trip), and a run that
 stays between the margins must raise none. Frames go over the python-can
 virtual bus at 2.5x real time with their sample-clock time stamps.
 """
+import json
 import threading
 import time
 
@@ -152,13 +153,21 @@ def test_run_between_the_margins_raises_no_proximity_alarm(ros, simulator):
 def test_demo_runs_to_the_end_and_writes_the_dashboard(dds_env, tmp_path, capsys):
     """``rotor-monitor demo`` (short, 4x): critical speeds, live alarms, demo.rrd, exit 0."""
     rrd = tmp_path / 'demo.rrd'
-    status = cli_main(['demo', '--profile', 'runup:800:1700:4s', '--rate', '4',
-                       '--rrd', str(rrd), '--no-viewer'])
+    bag, report = tmp_path / 'demo_bag', tmp_path / 'demo_report'
+    args = ['demo', '--profile', 'runup:800:1700:4s', '--rate', '4', '--rrd', str(rrd),
+            '--no-viewer', '--bag', str(bag), '--report', str(report)]
+    status = cli_main(args)
     out = capsys.readouterr().out
     assert status == 0
     assert 'Predicted critical speeds' in out and 'critical_speed at' in out
     assert 'EVENT run-up through critical speed' in out
     assert '0 dropped, 0 gaps' in out and rrd.stat().st_size > 0
+    # The post-test replay of the saved bus traffic: the report of the run.
+    assert (bag / 'metadata.yaml').is_file() and (report / 'report.html').is_file()
+    with open(report / 'summary.json') as stream:
+        summary = json.load(stream)
+    assert summary['replay']['data_s'] > 3.5 and summary['coverage']['vibration_blocks'] > 0
+    assert f'report: {report / "report.html"}' in out
 
 
 def test_ingest_node_replays_a_log_with_sim_time_and_reports_health(ros, simulator, tmp_path):
