@@ -47,8 +47,8 @@ class ComparatorConfig:
     ``speed_history_s`` how much speed history order tracking keeps;
     ``order_tracks`` compute the order amplitudes of every segment (the
     OrderFrame outputs and the 1x amplitude and phase of the overall
-    levels). No alarm uses them: the offline replay turns them off and
-    tracks orders in the shaft-angle domain instead.
+    levels). No alarm uses them: the offline replay computes them only for
+    its .rrd and tracks orders in the shaft-angle domain for the report.
     """
 
     reference_shaft: str = ''
