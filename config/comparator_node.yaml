@@ -39,3 +39,4 @@
     rerun_serve_grpc: false      # 127.0.0.1 only
     rerun_grpc_port: 9876
     rerun_save_path: ''
+    rerun_waterfall_period_s: 2.0  # waterfall images at most this often (each one grows the .rrd)

@@ -70,6 +70,8 @@ PARAMETERS = {
     'rerun_serve_grpc': (False, 'Serve the dashboard over gRPC on 127.0.0.1', None),
     'rerun_grpc_port': (9876, 'gRPC port of the Rerun server', (1, 65535)),
     'rerun_save_path': ('', "Save the dashboard to this .rrd file ('' = no)", None),
+    'rerun_waterfall_period_s': (2.0, 'Message time between waterfall image updates on the '
+                                 'dashboard, s (each one grows a saved .rrd)', (0.0, 3600.0)),
 }
 
 
@@ -123,7 +125,8 @@ class ComparatorNode(Node):
         self.dashboard_error = ''
         if sinks.enabled:
             try:
-                self.view = RerunView(sinks, recording_id=self.get_fully_qualified_name())
+                self.view = RerunView(sinks, recording_id=self.get_fully_qualified_name(),
+                                      waterfall_period_s=p['rerun_waterfall_period_s'])
             except (RuntimeError, OSError) as exc:  # the monitor runs on without its dashboard
                 self.dashboard_error = str(exc)
                 self.get_logger().error(f'Rerun dashboard not started: {exc}')

@@ -45,7 +45,7 @@ from rotor_monitor.ingest_pump import FAILED, IngestPump
 from rotor_monitor.order_tracking import (
     OrderSpectrumStore, OrderTracker, OrderTrackingConfig, OrderTrackStore, SpeedBins)
 from rotor_monitor.prediction import compute_prediction, RPM_PER_RAD_S
-from rotor_monitor.records import STALE
+from rotor_monitor.records import SpeedSample, STALE, VibrationBlock
 from rotor_monitor.resonance import compare, identify, ResonanceConfig
 from rotor_monitor.simulator import channel_map_for
 from rotor_monitor.sources import BagSource
@@ -55,6 +55,9 @@ NS = 1_000_000_000
 MAX_EVENTS = 20000
 MAX_INTERVALS = 500
 SPEED_BATCH = 4096
+# Bag time (s) between two spectra (with levels, orders) and two waterfall images in replay.rrd.
+RERUN_SPECTRUM_S = 2.0
+RERUN_WATERFALL_S = 10.0
 HEALTH_KEYS = ('nonfinite_blocks', 'clipped_blocks', 'flat_blocks')
 
 
@@ -566,7 +569,9 @@ class _AlarmReplay:
         self._next_block_ns = None
         self._last_speed_ns = None
         self.view = None
-        self._rerun_next_ns = None
+        self._rerun_speed_ns = None
+        self._rerun_output_ns = None
+        self._rerun_blocks = []
 
     def _collect(self, out):
         """Keep the alarm events of one comparator output."""
@@ -648,24 +653,56 @@ class _AlarmReplay:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         # Logged in this thread: offline nothing must be dropped, nothing needs a queue.
         self.view = RerunView(RerunSinks(save_path=str(path)), recording_id='replay',
-                              start=False)
+                              start=False, waterfall_period_s=RERUN_WATERFALL_S)
         self.view.log_now(self.prediction)
 
     def _rerun(self, record, out):
-        """Feed the dashboard at most ~5 records per second of bag time (and every alarm)."""
+        """
+        Feed the dashboard: every block's signal, speed 5 times a second, all alarms.
+
+        Spectra with their levels and orders every RERUN_SPECTRUM_S of bag
+        time, the waterfalls every RERUN_WATERFALL_S: the .rrd is a dashboard
+        of the run (the report has every segment), not huge for a long bag.
+        """
         if self.view is None:
             return
         stamp = record.stamp_ns
-        due = self._rerun_next_ns is None or stamp >= self._rerun_next_ns
+        if isinstance(record, SpeedSample):
+            if self._rerun_speed_ns is None or stamp >= self._rerun_speed_ns:
+                self._rerun_speed_ns = stamp + NS // 5
+                self.view.log_now(record)
+        else:
+            self._rerun_signal(record)
+        due = bool(out.spectra) and (self._rerun_output_ns is None or
+                                     stamp >= self._rerun_output_ns)
         if due:
-            self._rerun_next_ns = stamp + NS // 5
-            self.view.log_now(record)
-        if out.events or (due and out.spectra):
+            self._rerun_output_ns = stamp + int(RERUN_SPECTRUM_S * NS)
+        if out.events or due:
             self.view.log_now(out)
 
+    def _rerun_signal(self, block=None):
+        """
+        Log the time signal of contiguous blocks ~RERUN_SPECTRUM_S at a time (None: the rest).
+
+        One log call per channel for several blocks: the calls, not the
+        samples, are what the .rrd costs.
+        """
+        pending = self._rerun_blocks
+        if pending and (block is None or block.channels != pending[0].channels or
+                        block.sample_rate_hz != pending[0].sample_rate_hz or
+                        block.stamp_ns != pending[-1].stamp_ns + pending[-1].duration_ns or
+                        block.stamp_ns - pending[0].stamp_ns >= RERUN_SPECTRUM_S * NS):
+            first = pending[0]
+            self.view.log_now(VibrationBlock(first.stamp_ns, first.sample_rate_hz, first.channels,
+                                             np.concatenate([b.samples for b in pending])))
+            pending.clear()
+        if block is not None:
+            pending.append(block)
+
     def close_rerun(self):
-        """Flush and close the .rrd."""
+        """Log what is pending, flush and close the .rrd."""
         if self.view is not None:
+            self._rerun_signal()
             self.view.close(timeout_s=60.0)
 
     def result(self, orders, provenance, counters, wall_s):

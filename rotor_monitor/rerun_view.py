@@ -119,17 +119,23 @@ class RerunView:
     ``queue_size`` items are buffered; ``decimate_hz`` target rate of the
     logged time signals; ``max_freq_hz`` top of the logged spectra;
     ``waterfall_rows`` frames kept in the time waterfall; ``speed_bins``
-    (low, high, step) rpm of the speed waterfall rows.
+    (low, high, step) rpm of the speed waterfall rows; ``waterfall_period_s``
+    message time between two logs of the waterfall images (every spectrum
+    still enters them). Rerun keeps every logged image, so re-logging both
+    whole waterfalls with each spectrum would grow a saved .rrd by about
+    0.5 MB per channel and segment; they are logged as float16 dB.
     """
 
     def __init__(self, sinks, application_id='rotor_monitor', recording_id=None,
                  queue_size=256, decimate_hz=500.0, max_freq_hz=1000.0, waterfall_rows=200,
-                 speed_bins=(0.0, 8000.0, 100.0), start=True):
+                 speed_bins=(0.0, 8000.0, 100.0), start=True, waterfall_period_s=2.0):
         """Open the sinks and start the worker (unless ``start`` is False)."""
         self.sinks = sinks
         self.decimate_hz = float(decimate_hz)
         self.max_freq_hz = float(max_freq_hz)
         self.waterfall_rows = int(waterfall_rows)
+        self.waterfall_period_ns = int(float(waterfall_period_s) * 1e9)
+        self._waterfall_logged_ns = {}
         self.speed_edges = np.arange(*speed_bins)
         self.dropped = 0
         self.logged = 0
@@ -345,23 +351,28 @@ class RerunView:
         self._log_events(out.events)
 
     def _log_waterfalls(self, name, row_db, out):
-        """Append a spectrum row to the time waterfall and into its speed bin."""
+        """Add a spectrum row to the time waterfall and its speed bin; log both when due."""
         rows = self._waterfall.setdefault(name, deque(maxlen=self.waterfall_rows))
         rows.append(row_db)
-        self.rec.log(f'waterfall/time/{name}', rr.Tensor(np.array(rows),
-                                                         dim_names=['frame', 'frequency']))
         rpm = out.overall[-1][0].speed_rpm if out.overall and out.overall[-1] else math.nan
-        if not math.isfinite(rpm) or self.speed_edges.size < 2:
-            return
         grid = self._speed_waterfall.get(name)
-        if grid is None or grid.shape[1] != row_db.size:
-            grid = np.full((self.speed_edges.size, row_db.size), np.nan, np.float32)
-            self._speed_waterfall[name] = grid
-        k = int(np.clip(np.searchsorted(self.speed_edges, rpm) - 1, 0, grid.shape[0] - 1))
-        grid[k] = row_db
-        self.rec.log(f'waterfall/speed/{name}', rr.Tensor(
-            np.nan_to_num(grid, nan=float(np.nanmin(grid))),
-            dim_names=['speed_bin', 'frequency']))
+        if math.isfinite(rpm) and self.speed_edges.size >= 2:
+            if grid is None or grid.shape[1] != row_db.size:
+                grid = np.full((self.speed_edges.size, row_db.size), np.nan, np.float32)
+                self._speed_waterfall[name] = grid
+            k = int(np.clip(np.searchsorted(self.speed_edges, rpm) - 1, 0, grid.shape[0] - 1))
+            grid[k] = row_db
+        stamp = out.spectra[-1].stamp_ns
+        last = self._waterfall_logged_ns.get(name)
+        if last is not None and 0 <= stamp - last < self.waterfall_period_ns:
+            return
+        self._waterfall_logged_ns[name] = stamp
+        self.rec.log(f'waterfall/time/{name}', rr.Tensor(
+            np.array(rows, np.float16), dim_names=['frame', 'frequency']))
+        if grid is not None:
+            self.rec.log(f'waterfall/speed/{name}', rr.Tensor(
+                np.nan_to_num(grid, nan=float(np.nanmin(grid))).astype(np.float16),
+                dim_names=['speed_bin', 'frequency']))
 
     def _log_orders(self, track, channels):
         """Log order amplitudes (mm/s peak) against time and against speed."""

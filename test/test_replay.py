@@ -203,11 +203,16 @@ def test_report_files_hold_the_same_numbers(clean):
     from rerun.chunk import RrdReader
     rrd = root / 'report' / 'replay.rrd'
     assert os.path.getsize(rrd) > 10000
-    entities = set()
+    rows = {}
     for chunk in RrdReader(str(rrd)).stream():
-        entities.add(str(chunk.entity_path))
-    assert any(e.startswith('/campbell') for e in entities)
-    assert any(e.startswith('/spectrum') for e in entities)
+        rows[str(chunk.entity_path)] = rows.get(str(chunk.entity_path), 0) + chunk.num_rows
+    assert any(e.startswith('/campbell') for e in rows)
+    # Spectra through the whole run (one per RERUN_SPECTRUM_S of bag time), not only at alarms.
+    from rotor_monitor.replay import RERUN_SPECTRUM_S, RERUN_WATERFALL_S
+    sensor = result.channels[0]
+    assert rows[f'/spectrum/{sensor}'] >= 0.8 * result.duration_s / RERUN_SPECTRUM_S
+    assert rows[f'/waterfall/time/{sensor}'] <= result.duration_s / RERUN_WATERFALL_S + 2
+    assert rows[f'/speed/xhd'] >= 4 * result.duration_s
 
 
 @pytest.mark.slow

@@ -75,6 +75,28 @@ def test_dashboard_gets_speed_spectrum_campbell_and_alarm_log(tmp_path):
     np.testing.assert_allclose(critical, [[2880.0, 48.0]])
 
 
+def test_waterfall_images_are_logged_at_their_period(tmp_path):
+    """Every spectrum is logged; the waterfall images only once per waterfall_period_s."""
+    path = str(tmp_path / 'w.rrd')
+    view = RerunView(RerunSinks(save_path=path), start=False, waterfall_period_s=1.0)
+    comp = Comparator(ComparatorConfig(spectrum=SpectrumConfig(nperseg=1024, averages=2)))
+    comp.on_prediction(sample_prediction(48.0))
+    fs, omega = 5120.0, 1500.0 * 2 * np.pi / 60
+    frames = 0
+    for k in range(40):  # 8 s of 0.2 s blocks
+        stamp = int(k * 0.2 * S)
+        comp.on_speed(SpeedSample(stamp, ('engine',), np.array([omega])))
+        x = np.cos(omega * (k * 0.2 + np.arange(1024) / fs))[:, None].astype(np.float32)
+        out = comp.on_vibration(VibrationBlock(stamp, fs, ('de_y',), x))
+        frames += bool(out.spectra)
+        view.log_now(out)
+    view.close()
+    got = {entity: sum(b.num_rows for b in batches) for entity, batches in read_rrd(path).items()}
+    assert got['/spectrum/de_y'] == frames > 30
+    assert 7 <= got['/waterfall/time/de_y'] <= 9
+    assert 7 <= got['/waterfall/speed/de_y'] <= 9
+
+
 def test_queue_drops_oldest_and_counts(tmp_path):
     """With the worker not yet running, a full queue drops the oldest records and counts them."""
     view = RerunView(RerunSinks(save_path=str(tmp_path / 'q.rrd')), queue_size=4, start=False)
