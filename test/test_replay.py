@@ -212,7 +212,7 @@ def test_report_files_hold_the_same_numbers(clean):
     sensor = result.channels[0]
     assert rows[f'/spectrum/{sensor}'] >= 0.8 * result.duration_s / RERUN_SPECTRUM_S
     assert rows[f'/waterfall/time/{sensor}'] <= result.duration_s / RERUN_WATERFALL_S + 2
-    assert rows[f'/speed/xhd'] >= 4 * result.duration_s
+    assert rows['/speed/xhd'] >= 4 * result.duration_s
 
 
 @pytest.mark.slow
