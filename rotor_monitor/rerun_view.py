@@ -47,6 +47,8 @@ from rotor_monitor.records import (
 TEXT_LEVEL = {OK: rr.TextLogLevel.INFO, WARN: rr.TextLogLevel.WARN,
               ERROR: rr.TextLogLevel.ERROR, STALE: rr.TextLogLevel.DEBUG}
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+# Frequency bins of a waterfall image at most (wider spectra: the loudest bin of each group).
+WATERFALL_BINS = 512
 
 
 @dataclass(frozen=True)
@@ -123,7 +125,8 @@ class RerunView:
     message time between two logs of the waterfall images (every spectrum
     still enters them). Rerun keeps every logged image, so re-logging both
     whole waterfalls with each spectrum would grow a saved .rrd by about
-    0.5 MB per channel and segment; they are logged as float16 dB.
+    0.5 MB per channel and segment; they are logged as float16 dB, at most
+    WATERFALL_BINS frequency bins wide.
     """
 
     def __init__(self, sinks, application_id='rotor_monitor', recording_id=None,
@@ -352,6 +355,11 @@ class RerunView:
 
     def _log_waterfalls(self, name, row_db, out):
         """Add a spectrum row to the time waterfall and its speed bin; log both when due."""
+        if row_db.size > WATERFALL_BINS:
+            # The loudest of each group of bins: an image this wide shows every line anyway.
+            group = -(-row_db.size // WATERFALL_BINS)
+            padded = np.pad(row_db, (0, -row_db.size % group), constant_values=-np.inf)
+            row_db = padded.reshape(-1, group).max(axis=1)
         rows = self._waterfall.setdefault(name, deque(maxlen=self.waterfall_rows))
         rows.append(row_db)
         rpm = out.overall[-1][0].speed_rpm if out.overall and out.overall[-1] else math.nan
