@@ -281,9 +281,12 @@ def test_cli_replay_writes_report_and_calibration(clean, tmp_path, capsys):
         'nperseg': 2048}}}))
     freqs = tmp_path / 'measured.yaml'
     code = cli_main(['replay', bag, '--config', CONFIG, '--report', str(out), '--quiet',
-                     '--no-rerun', '--params-file', str(params), '--calibrate-out', str(freqs)])
+                     '--no-rerun', '--single-process', '--params-file', str(params),
+                     '--calibrate-out', str(freqs)])
     assert code == 0
     assert (out / 'report.html').exists() and (out / 'summary.json').exists()
+    with open(out / 'summary.json') as stream:
+        assert json.load(stream)['counters']['processes'] == 1
     printed = capsys.readouterr().out
     assert 'matched' in printed
     from rotor_model.studies import load_measured
