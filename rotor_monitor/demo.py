@@ -132,8 +132,23 @@ def print_critical_speeds(prediction, out=sys.stdout):
     out.flush()
 
 
+def check_outputs(args):
+    """Refuse, before the run, a --bag or --report the post-test replay could not write."""
+    from pathlib import Path
+    from rotor_model.errors import RotorModelError
+    if args.no_report:
+        return
+    bag, report = Path(args.bag), Path(args.report)
+    if bag.exists() and not (bag / 'metadata.yaml').is_file():
+        raise RotorModelError(f'--bag {bag}: exists and is not a bag (an earlier demo bag is '
+                              'replaced, nothing else); give another directory')
+    if report.exists() and not report.is_dir():
+        raise RotorModelError(f'--report {report}: exists and is not a directory')
+
+
 def handler(args):
     """Run the demo; return 0 when it ran to the end."""
+    check_outputs(args)
     for key, value in HOST_ONLY.items():
         os.environ.setdefault(key, value)
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
@@ -233,7 +248,6 @@ def handler(args):
 def post_test_replay(args, frames, channel_map):
     """Save the sent frames as a bag (as a CAN logger would) and replay it into a report."""
     from pathlib import Path
-    from rotor_model.errors import RotorModelError
     from rotor_monitor.bag_writer import BagRecorder
     from rotor_monitor.replay import replay, ReplaySettings
     from rotor_monitor.replay_cmd import print_summary
@@ -241,9 +255,7 @@ def post_test_replay(args, frames, channel_map):
     from rotor_monitor.simulate_cmd import ingest_parameters
     bag, outdir = Path(args.bag).resolve(), Path(args.report).resolve()
     if bag.exists():
-        if not (bag / 'metadata.yaml').is_file():
-            raise RotorModelError(f'--bag {bag}: exists and is not a bag; give another directory')
-        shutil.rmtree(bag)  # the bag of an earlier demo run
+        shutil.rmtree(bag)  # the bag of an earlier demo run (check_outputs allowed only that)
     with BagRecorder(bag, 'mcap') as recorder:
         for msg in frames:
             recorder.write(msg)

@@ -211,3 +211,17 @@ def test_ingest_node_replays_a_log_with_sim_time_and_reports_health(ros, simulat
     values = {kv.key: kv.value for kv in health.values}
     assert values['unknown_id'] == '1' and values['last_fault'].startswith('frame id 0x7E0')
     assert values['frames'] == str(len(frames) + 1) and values['sequence_gaps'] == '0'
+
+
+def test_demo_refuses_outputs_it_cannot_write_before_the_run(tmp_path, capsys):
+    """A --bag that is not a demo bag, or a --report that is a file: exit 2 at once, one line."""
+    other = tmp_path / 'notes'
+    other.mkdir()
+    (other / 'keep.txt').write_text('mine')
+    assert cli_main(['demo', '--bag', str(other), '--no-viewer']) == 2
+    assert 'exists and is not a bag' in capsys.readouterr().err
+    assert (other / 'keep.txt').read_text() == 'mine'
+    report = tmp_path / 'report.html'
+    report.write_text('x')
+    assert cli_main(['demo', '--report', str(report), '--no-viewer']) == 2
+    assert 'exists and is not a directory' in capsys.readouterr().err
