@@ -10,8 +10,9 @@ through :func:`rotor_monitor.replay.replay` (no report, no .rrd) and prints
   the call (a fresh interpreter's imports, about 1 s, are printed apart),
   with the order tracking in its second process (the default) and in one
   process; as same-run baselines, the speed of only reading the bag through
-  BagSource and of reading it into the bare Comparator core (the live
-  node's DSP and alarm logic, which the replay runs unchanged);
+  BagSource and of reading it into the bare Comparator core with the live
+  node's defaults (its DSP and alarm logic, which the replay runs unchanged;
+  the replay leaves out only the order amplitudes no alarm uses);
 * the peak RSS of the replay's main and order-tracking processes and the
   ratio 10-min / 2-min (memory independent of bag length: close to 1).
 

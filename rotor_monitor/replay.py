@@ -398,6 +398,15 @@ class SensorProblems:
                          for name in channels])
 
 
+def _reference_rpm(sample, reference_shaft):
+    """Return the reference shaft's speed (rpm) in a SpeedSample, NaN when it has none."""
+    names = sample.names
+    if not names or (reference_shaft and reference_shaft not in names):
+        return math.nan
+    index = names.index(reference_shaft) if reference_shaft else 0
+    return float(sample.velocity_rad_s[index]) * RPM_PER_RAD_S
+
+
 def _replay_orders(prediction, settings):
     """Orders tracked offline: 1x, the prediction's and the configured, up to max_order."""
     orders = sorted({1.0, *(float(o) for o in prediction.campbell.orders),
@@ -469,16 +478,13 @@ class _OrderReplay:
     def on_speed(self, sample):
         """Feed one SpeedSample to the order tracker and the speed statistics."""
         self.tracker.on_speed(sample)  # records the angle (min_chunk = inf: no points here)
-        names = tuple(sample.names)
-        ref = self.settings.comparator.reference_shaft
-        if names and (not ref or ref in names):
-            rpm = float(sample.velocity_rad_s[names.index(ref) if ref else 0]) * RPM_PER_RAD_S
-            if math.isfinite(rpm):
-                self._speed_seen = True
-                self._speed_rows[0].append(sample.stamp_ns)
-                self._speed_rows[1].append(rpm)
-                if len(self._speed_rows[0]) >= SPEED_BATCH:
-                    self._flush_speed()
+        rpm = _reference_rpm(sample, self.settings.comparator.reference_shaft)
+        if math.isfinite(rpm):
+            self._speed_seen = True
+            self._speed_rows[0].append(sample.stamp_ns)
+            self._speed_rows[1].append(rpm)
+            if len(self._speed_rows[0]) >= SPEED_BATCH:
+                self._flush_speed()
 
     def _flush_speed(self):
         """
@@ -544,8 +550,9 @@ class _AlarmReplay:
         self.prediction = prediction
         # The live node's core. Its time-domain order amplitudes feed no alarm, only the
         # dashboard: computed only for the .rrd (the report tracks orders in the angle domain).
-        self.comparator = Comparator(replace(settings.comparator,
-                                             order_tracks=bool(settings.rerun_path)))
+        self.comparator = Comparator(replace(
+            settings.comparator,
+            order_tracks=settings.comparator.order_tracks and bool(settings.rerun_path)))
         self.events = []
         self.events_dropped = 0
         self._collect(self.comparator.on_prediction(prediction))
@@ -606,10 +613,7 @@ class _AlarmReplay:
                 self._stale_ns:
             c.speed_gaps.add(self._last_speed_ns, sample.stamp_ns)
         out = self._collect(self.comparator.on_speed(sample))
-        names = sample.names
-        ref = self.settings.comparator.reference_shaft
-        if names and (not ref or ref in names) and math.isfinite(
-                sample.velocity_rad_s[names.index(ref) if ref else 0]):
+        if math.isfinite(_reference_rpm(sample, self.settings.comparator.reference_shaft)):
             self._last_speed_ns = sample.stamp_ns
         c.speed_last_ns = sample.stamp_ns
         self._rerun(sample, out)
@@ -824,8 +828,12 @@ def replay(bag, rig_config, settings=ReplaySettings()):
     orders = _OrderReplay(prediction, settings)
     order_error = ''
     # Forked before any thread starts here (progress bar, Rerun).
-    worker = _OrderProcess(bag, codec, settings, orders) if settings.parallel and \
-        'fork' in multiprocessing.get_all_start_methods() else None
+    worker = None
+    if settings.parallel and 'fork' in multiprocessing.get_all_start_methods():
+        try:
+            worker = _OrderProcess(bag, codec, settings, orders)
+        except OSError as err:  # no process to be had (limits): one process, same result
+            order_error = f'replay order tracking process not started: {err}'
     try:
         if worker is None:
             pump, source_box = _pump(bag, codec, settings,
