@@ -16,8 +16,8 @@ setup(
         ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
     ],
     package_data={'rotor_model': ['data/*'], 'rotor_monitor': [
-        'data/*', 'catalog_migrations/alembic.ini', 'catalog_migrations/script.py.mako',
-        'catalog_migrations/versions/*.py']},
+        'data/*', 'campaign/migrations/alembic.ini', 'campaign/migrations/script.py.mako',
+        'campaign/migrations/versions/*.py']},
     include_package_data=True,
     python_requires='>=3.11',
     # Lower bounds: what the code needs; upper bounds: the APIs relied on. The exact versions
@@ -106,9 +106,9 @@ setup(
         'console_scripts': [
             'rotor-model = rotor_model.cli:main',
             'rotor-monitor = rotor_monitor.cli:main',
-            'model_node = rotor_monitor.model_node:main',
-            'comparator_node = rotor_monitor.comparator_node:main',
-            'ingest_node = rotor_monitor.ingest_node:main',
+            'model_node = rotor_monitor.ros.model_node:main',
+            'comparator_node = rotor_monitor.ros.comparator_node:main',
+            'ingest_node = rotor_monitor.ros.ingest_node:main',
         ],
     },
 )

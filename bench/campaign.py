@@ -10,7 +10,7 @@ Two measurements, each against a baseline measured in the same run:
   logged one call per value (``RERUN_COLUMN_ROWS = 0``, the former
   dashboard path) and without any .rrd;
 * a campaign of ``--bags`` synthetic bags (``--bag-seconds`` each,
-  different seeds) through ``rotor_monitor.campaign.campaign_replay`` with
+  different seeds) through ``rotor_monitor.campaign.runner.campaign_replay`` with
   2 local workers against 1 worker (target >= 1.7x the one-worker
   throughput), each into a fresh SQLite catalog, with .rrd and reports.
 
@@ -39,9 +39,9 @@ FULL_MODES = ('rrd_columns', 'rrd_per_value', 'no_rrd')
 
 def child(bag, mode, outdir):
     """Replay ``bag`` with the report in this process as ``mode``; print one JSON line."""
-    from rotor_monitor import replay as replay_module
-    from rotor_monitor.replay import replay, ReplaySettings
-    from rotor_monitor.report import write_report
+    from rotor_monitor.offline import replay as replay_module
+    from rotor_monitor.offline.replay import replay, ReplaySettings
+    from rotor_monitor.offline.report import write_report
     if mode == 'rrd_per_value':
         replay_module.RERUN_COLUMN_ROWS = 0
     start = time.perf_counter()
@@ -62,7 +62,7 @@ def run_child(bag, mode, outdir):
 
 def campaign_throughput(bags, workers, workdir):
     """Replay ``bags`` with ``workers`` local workers into a fresh catalog; return data_s/s."""
-    from rotor_monitor.campaign import campaign_replay, OK
+    from rotor_monitor.campaign.runner import campaign_replay, OK
     target = os.path.join(workdir, f'catalog_{workers}.sqlite')
     start = time.perf_counter()
     outcomes = campaign_replay(bags, CONFIG, target, os.path.join(workdir, f'reports_{workers}'),

@@ -26,7 +26,6 @@ import tempfile
 import time
 
 import numpy as np
-
 import ross_rotor
 
 ELEMENTS = 96

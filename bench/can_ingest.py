@@ -32,11 +32,15 @@ import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rotor_monitor.block_assembler import BlockAssembler  # noqa: E402
-from rotor_monitor.can_codec import ChannelMap, RigCodec  # noqa: E402
-from rotor_monitor.ingest_node import config_path, IngestNode  # noqa: E402
-from rotor_monitor.messages import (  # noqa: E402
-    decode_vibration, topic_class, TOPIC_VIBRATION, VIBRATION_QOS)
+from rotor_monitor.ingest.block_assembler import BlockAssembler  # noqa: E402
+from rotor_monitor.ingest.can_codec import ChannelMap, RigCodec  # noqa: E402
+from rotor_monitor.ros.ingest_node import config_path, IngestNode  # noqa: E402
+from rotor_monitor.ros.messages import (  # noqa: E402
+    decode_vibration,
+    topic_class,
+    TOPIC_VIBRATION,
+    VIBRATION_QOS,
+)
 
 TARGET_FRAMES_S = 20000.0
 CHANNELS = 8

@@ -4,7 +4,7 @@ Replay speed (multiple of real time) and memory against bag length.
 Writes two synthetic run-up bags (4 channels, 10 kHz, 100 Hz tach with
 angle; 2 and 10 minutes, 600 -> 6000 rpm through SDOF resonances at 1x and
 2x) into a temporary directory, then replays each in a fresh process
-through :func:`rotor_monitor.replay.replay` (no report, no .rrd) and prints
+through :func:`rotor_monitor.offline.replay.replay` (no report, no .rrd) and prints
 
 * the replay speed as a multiple of real time (target >= 100x), timed from
   the call (a fresh interpreter's imports, about 1 s, are printed apart),
@@ -48,8 +48,8 @@ RESONANCES = [(1.0, 2000.0, 0.03, 2e-6, (1.0, 0.5, 0.2, 0.1)),
 
 def write_bag(path, minutes, seed=0):
     """Write a synthetic 600 -> 6000 rpm run-up bag of ``minutes`` to ``path``; return its span."""
-    from rotor_monitor.bag_writer import BagRecorder
     from rotor_monitor.records import SpeedSample, VibrationBlock
+    from rotor_monitor.ros.bag_writer import BagRecorder
     duration = 60.0 * minutes
     rng = np.random.default_rng(seed)
     w0, w1 = 600.0 * math.pi / 30.0, 6000.0 * math.pi / 30.0
@@ -84,11 +84,11 @@ def write_bag(path, minutes, seed=0):
 def child(bag, mode):
     """Replay (or only read) ``bag`` in this process; print one JSON line with time and RSS."""
     t0 = time.perf_counter()
-    from rotor_monitor.comparator import Comparator
-    from rotor_monitor.prediction import compute_prediction
+    from rotor_monitor.analysis.comparator import Comparator
+    from rotor_monitor.analysis.prediction import compute_prediction
+    from rotor_monitor.ingest.sources import BagSource
+    from rotor_monitor.offline.replay import replay, ReplaySettings
     from rotor_monitor.records import SpeedSample
-    from rotor_monitor.replay import replay, ReplaySettings
-    from rotor_monitor.sources import BagSource
     imports_s = time.perf_counter() - t0
     if mode == 'comparator':
         comparator = Comparator()

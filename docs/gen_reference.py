@@ -12,7 +12,7 @@ Nothing here is copied by hand, so a reference page cannot drift from the code:
 * ``<!-- generated: topics -->`` becomes the topic table: every
   ``create_publisher`` / ``create_subscription`` call in ``rotor_monitor`` read with
   :mod:`ast` (also inside loops over literal tuples: topic constant, QoS profile, node
-  module), the types of ``messages.TOPIC_TYPES``, then the ``rotor_monitor.messages``
+  module), the types of ``messages.TOPIC_TYPES``, then the ``rotor_monitor.ros.messages``
   contract docstring and every ``*_msgs/msg/*.msg`` interface file.
 * ``<!-- generated: node-parameters -->`` becomes one table per ROS node: the
   ``declare_parameter`` calls of each ``*_node`` module, or the parameter table they
@@ -407,9 +407,9 @@ def _endpoints() -> list[dict[str, str]]:
 
 
 def _qos_text(name: str) -> str:
-    """Describe a QoS profile of rotor_monitor.messages (needs rclpy), else its name."""
+    """Describe a QoS profile of rotor_monitor.ros.messages (needs rclpy), else its name."""
     try:
-        profile = getattr(importlib.import_module('rotor_monitor.messages'), name)
+        profile = getattr(importlib.import_module('rotor_monitor.ros.messages'), name)
     except (ImportError, AttributeError):
         return f'`{name}`'
     return (f'`{name}` {profile.reliability.name.lower()}, '
@@ -418,10 +418,10 @@ def _qos_text(name: str) -> str:
 
 def topic_reference() -> str:
     """Return the topic table (from the nodes' code) and the messages.py contract docstring."""
-    messages_path = _module_file('rotor_monitor.messages')
+    messages_path = _module_file('rotor_monitor.ros.messages')
     topics = _constants(messages_path, 'TOPIC_')
     endpoints = _endpoints()
-    types = getattr(importlib.import_module('rotor_monitor.messages'), 'TOPIC_TYPES', {})
+    types = getattr(importlib.import_module('rotor_monitor.ros.messages'), 'TOPIC_TYPES', {})
     out = ['| topic (constant) | message type | QoS | published by | subscribed by |',
            '|---|---|---|---|---|']
     for constant, topic in topics.items():
@@ -433,7 +433,7 @@ def topic_reference() -> str:
                    f'{"<br>".join(_qos_text(q) if q.endswith("_QOS") else q for q in qos)} | '
                    f'{", ".join(pubs)} | {", ".join(subs)} |')
     doc = ast.get_docstring(ast.parse(messages_path.read_text())) or ''
-    out += ['', '### The contract (`rotor_monitor/messages.py`)', '',
+    out += ['', '### The contract (`rotor_monitor/ros/messages.py`)', '',
             '```text', doc.strip(), '```', '']
     for msg in sorted(ROOT.glob('*_msgs/msg/*.msg')):
         out += [f'### `{msg.parent.parent.name}/msg/{msg.stem}`', '', '```text',

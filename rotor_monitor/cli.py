@@ -12,12 +12,12 @@ from rotor_model.cli import run
 from rotor_model.errors import RotorModelError
 
 COMMANDS = (
-    'rotor_monitor.up',
-    'rotor_monitor.alarms_cmd',
-    'rotor_monitor.simulate_cmd',
-    'rotor_monitor.demo',
-    'rotor_monitor.replay_cmd',
-    'rotor_monitor.campaign',
+    'rotor_monitor.commands.up',
+    'rotor_monitor.commands.alarms',
+    'rotor_monitor.commands.simulate',
+    'rotor_monitor.commands.demo',
+    'rotor_monitor.commands.replay',
+    'rotor_monitor.commands.campaign',
 )
 
 

@@ -2,7 +2,7 @@
 Plain records that travel between the ROS shells and the pure-Python cores.
 
 No ROS import here: the cores (dsp, alarms, comparator, prediction) and the
-offline replay use these records, and :mod:`rotor_monitor.messages` converts
+offline replay use these records, and :mod:`rotor_monitor.ros.messages` converts
 them to and from ROS messages. Time is integer nanoseconds of the message
 stamps (never wall clock), so a bag replay reproduces the live history.
 """

@@ -73,8 +73,8 @@ def summary_doc(bags, h15_dir):
     """Return the replay summary (summary.json) of the first good bag."""
     path = h15_dir / 'summary.json'
     if not path.exists():
-        from rotor_monitor.replay import replay, ReplaySettings
-        from rotor_monitor.report import jsonable, summary
+        from rotor_monitor.offline.replay import replay, ReplaySettings
+        from rotor_monitor.offline.report import jsonable, summary
         result = replay(bags['good'][0], CONFIG, ReplaySettings(progress=False, parallel=False))
         path.write_text(json.dumps(jsonable(summary(result))))
     return json.loads(path.read_text())

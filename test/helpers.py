@@ -15,13 +15,13 @@ from rotor_model.assembly import build_model
 from rotor_model.config import load_config
 from rotor_model.modal import modes
 from rotor_model.results import CampbellResult, CriticalSpeed, TrackedMode
-from rotor_monitor.bag_writer import BagRecorder
-from rotor_monitor.block_assembler import BlockAssembler
-from rotor_monitor.can_codec import ChannelMap, RigCodec
-from rotor_monitor.comparator import ComparatorConfig
-from rotor_monitor.dsp import SpectrumConfig
+from rotor_monitor.analysis.comparator import ComparatorConfig
+from rotor_monitor.analysis.dsp import SpectrumConfig
+from rotor_monitor.ingest.block_assembler import BlockAssembler
+from rotor_monitor.ingest.can_codec import ChannelMap, RigCodec
+from rotor_monitor.offline.replay import ReplaySettings
 from rotor_monitor.records import Prediction, SpeedSample, VibrationBlock
-from rotor_monitor.replay import ReplaySettings
+from rotor_monitor.ros.bag_writer import BagRecorder
 from rotor_monitor.shipped import config_path
 from scipy import signal
 

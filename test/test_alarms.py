@@ -4,13 +4,29 @@ import numpy as np
 import pytest
 from rotor_model.results import CampbellResult, TrackedMode
 from rotor_monitor.alarms import (
-    AlertDangerAlarm, CriticalSpeedConfig, CriticalSpeedMonitor, FirstOut, ModelDriftConfig,
-    ModelDriftMonitor, SetpointConfig, SpeedRate, VibrationLevelMonitor)
-from rotor_monitor.comparator import Comparator, ComparatorConfig
-from rotor_monitor.dsp import SpectrumConfig
-from rotor_monitor.prediction import ModeTable
+    AlertDangerAlarm,
+    CriticalSpeedConfig,
+    CriticalSpeedMonitor,
+    FirstOut,
+    ModelDriftConfig,
+    ModelDriftMonitor,
+    SetpointConfig,
+    SpeedRate,
+    VibrationLevelMonitor,
+)
+from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig
+from rotor_monitor.analysis.dsp import SpectrumConfig
+from rotor_monitor.analysis.prediction import ModeTable
 from rotor_monitor.records import (
-    AlarmStatus, ERROR, ModesAtSpeed, OK, Prediction, SpeedSample, STALE, WARN)
+    AlarmStatus,
+    ERROR,
+    ModesAtSpeed,
+    OK,
+    Prediction,
+    SpeedSample,
+    STALE,
+    WARN,
+)
 
 RATE_WINDOW_S = 1.0  # the speed-rate window of CriticalSpeedMonitor
 

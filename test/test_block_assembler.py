@@ -2,11 +2,11 @@
 import math
 
 import can
-from helpers import FRAME_FS as FS, make_codec, sample_frames
+from helpers import FRAME_FS as FS
+from helpers import make_codec, sample_frames
 import numpy as np
 import pytest
-
-from rotor_monitor.block_assembler import BlockAssembler
+from rotor_monitor.ingest.block_assembler import BlockAssembler
 from rotor_monitor.records import SpeedSample, VibrationBlock
 
 SPF = 31

@@ -6,8 +6,9 @@ import os
 from catalog_fixtures import *  # noqa: F401,F403 - the shared pytest fixtures
 from catalog_fixtures import CONFIG, new_database
 import pytest
-from rotor_monitor import campaign, catalog
-from rotor_monitor.campaign_report import trends, write_trends
+from rotor_monitor.campaign import catalog
+from rotor_monitor.campaign import runner as campaign
+from rotor_monitor.campaign.trends import trends, write_trends
 
 MOUNTS = 'bodies.engine_block.mounts.stiffness_scale'
 

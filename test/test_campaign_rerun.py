@@ -2,11 +2,10 @@
 from helpers import read_rrd, rows, S, sample_prediction
 import numpy as np
 import pytest
-from rotor_monitor.comparator import Comparator, ComparatorConfig
-from rotor_monitor.dsp import SpectrumConfig
+from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig
+from rotor_monitor.analysis.dsp import SpectrumConfig
 from rotor_monitor.records import SpeedSample, VibrationBlock
-from rotor_monitor.rerun_view import RerunSinks, RerunView
-
+from rotor_monitor.views.rerun_view import RerunSinks, RerunView
 
 SERIES = ('/speed/engine', '/overall/de_y/velocity_rms_mm_s', '/orders/de_y/1x',
           '/orders/de_z/1x', '/order_tracks/de_y/1x')

@@ -7,8 +7,13 @@ from helpers import DBC, make_codec
 import numpy as np
 import pytest
 from rotor_model.errors import RotorModelError
-
-from rotor_monitor.can_codec import ChannelMap, FrameError, RigCodec, SampleFrame, TachReading
+from rotor_monitor.ingest.can_codec import (
+    ChannelMap,
+    FrameError,
+    RigCodec,
+    SampleFrame,
+    TachReading,
+)
 
 
 def test_dbc_layout_is_what_the_readme_documents():

@@ -1,4 +1,4 @@
-"""Run catalog (rotor_monitor.catalog): schema, migrations, transactions, concurrent writers."""
+"""Run catalog (rotor_monitor.campaign.catalog): schema, migrations, transactions, writers."""
 import copy
 import multiprocessing
 import os
@@ -10,8 +10,8 @@ from catalog_fixtures import *  # noqa: F401,F403 - the shared pytest fixtures
 from catalog_fixtures import CONFIG, wait_for
 import pytest
 from rotor_model.errors import RotorModelError
-from rotor_monitor import catalog
-from rotor_monitor.catalog_migrations import INI
+from rotor_monitor.campaign import catalog
+from rotor_monitor.campaign.migrations import INI
 from sqlalchemy.exc import IntegrityError
 
 

@@ -20,7 +20,7 @@ import pytest
 from rotor_model import cli as model_cli
 from rotor_model.errors import RotorModelError
 from rotor_monitor import cli as monitor_cli
-from rotor_monitor import simulate_cmd
+from rotor_monitor.commands import simulate as simulate_cmd
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RIG = os.path.join(ROOT, 'config', 'example_rig.yaml')

@@ -12,7 +12,7 @@ import sys
 import time
 
 import pytest
-from rotor_monitor.alarms_console import AlarmBoard, format_change, render
+from rotor_monitor.alarms.console import AlarmBoard, format_change, render
 from rotor_monitor.records import AlarmStatus, ERROR, OK, OverallLevel, STALE, WARN
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -101,10 +101,10 @@ def test_change_line_and_rendered_view():
 @pytest.fixture
 def publisher(dds_env):
     """Yield a node in /cell7 publishing alarm and overall arrays (latched alarms)."""
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rotor_monitor import messages
+    from rotor_monitor.ros import messages
     rclpy.init()
     node = rclpy.create_node('test_alarm_source', namespace='/cell7')
     executor = SingleThreadedExecutor()
@@ -125,7 +125,7 @@ def console_cmd(*args):
 @pytest.mark.ros
 def test_console_once_shows_a_published_alarm_array(publisher):
     """A latched alarm array published before the console starts is shown, with first out."""
-    from rotor_monitor import messages
+    from rotor_monitor.ros import messages
     node, executor, (alarms, _) = publisher
     now = node.get_clock().now().nanoseconds
     alarms.publish(messages.encode_alarms([
@@ -148,7 +148,7 @@ def test_console_once_shows_a_published_alarm_array(publisher):
 
 def test_console_prints_each_change_as_it_comes(publisher):
     """Piped (no terminal): one line per level change and event while arrays arrive."""
-    from rotor_monitor import messages
+    from rotor_monitor.ros import messages
     node, executor, (alarms, overall) = publisher
     proc = subprocess.Popen(console_cmd('--duration', '40'), cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -181,7 +181,7 @@ def test_console_prints_each_change_as_it_comes(publisher):
                     '(apt-get install -y tmux)')
 def test_console_live_view_in_a_terminal(publisher, tmp_path):
     """In a real terminal (tmux) the live table shows the level and the overall vibration."""
-    from rotor_monitor import messages
+    from rotor_monitor.ros import messages
     node, executor, (alarms, overall) = publisher
     session = f'rotor-console-{os.getpid()}'
     env = ' '.join(f'{k}={os.environ[k]}' for k in (

@@ -9,9 +9,9 @@ ticks, and the AlarmBoard counts the STALE periods an operator would see.
 import can
 import numpy as np
 import pytest
-from rotor_monitor import simulate_cmd
 from rotor_monitor.alarms import SensorHealthConfig, SensorHealthMonitor
-from rotor_monitor.alarms_console import AlarmBoard
+from rotor_monitor.alarms.console import AlarmBoard
+from rotor_monitor.commands import simulate as simulate_cmd
 from rotor_monitor.records import SpeedSample
 
 NS = 1_000_000_000

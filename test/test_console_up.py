@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rotor_monitor import messages
 from rotor_monitor.records import SpeedSample, WARN
+from rotor_monitor.ros import messages
 from sensor_msgs.msg import JointState
-
 from test_nodes import write_params
 
 pytestmark = pytest.mark.ros

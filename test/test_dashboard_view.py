@@ -10,7 +10,7 @@ import numpy as np
 import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 from rotor_monitor.records import VibrationBlock
-from rotor_monitor.rerun_view import blueprint, RerunSinks, RerunView
+from rotor_monitor.views.rerun_view import blueprint, RerunSinks, RerunView
 
 CHANNELS = ('pb_y', 'pb_z', 'block_y', 'block_z')
 # At 1920 px wide less the blueprint and selection panels (~500 px), three panels side by side

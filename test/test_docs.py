@@ -17,7 +17,7 @@ import sys
 import pytest
 from rotor_model.cli import command_name
 from rotor_model.config import RigConfig
-from rotor_monitor.comparator_params import PARAMETERS
+from rotor_monitor.analysis.comparator_params import PARAMETERS
 
 ROOT = Path(__file__).resolve().parent.parent
 MKDOCS = Path(sys.executable).with_name('mkdocs')
@@ -69,7 +69,7 @@ def test_model_and_ingest_node_parameters_are_read_from_their_modules(site):
 
 
 def test_every_topic_constant_is_in_the_contract(site):
-    messages = importlib.import_module('rotor_monitor.messages')
+    messages = importlib.import_module('rotor_monitor.ros.messages')
     text = _text(site / 'ros-contract.html')
     topics = {k: v for k, v in vars(messages).items()
               if k.startswith('TOPIC_') and isinstance(v, str)}
@@ -94,9 +94,9 @@ def test_config_reference_has_every_model_and_field(site):
 def test_api_reference_documents_offline_modules_without_ros(site):
     api = site / 'api'
     assert (api / 'rotor_model.modal.html').is_file()
-    assert (api / 'rotor_monitor.dsp.html').is_file()
+    assert (api / 'rotor_monitor.analysis.dsp.html').is_file()
     # node modules import rclpy: not in the offline API reference
-    assert not (api / 'rotor_monitor.comparator_node.html').exists()
+    assert not (api / 'rotor_monitor.ros.comparator_node.html').exists()
     text = _text(api / 'rotor_model.units.html')
     assert 'parse_quantity' in text
 

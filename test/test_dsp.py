@@ -3,9 +3,16 @@ import math
 
 import numpy as np
 import pytest
-from rotor_monitor.dsp import (
-    band_weights, channel_spectra, order_amplitudes, pick_peaks, segment_spectra,
-    SpectrumConfig, StreamingSpectrum, welch_psd)
+from rotor_monitor.analysis.dsp import (
+    band_weights,
+    channel_spectra,
+    order_amplitudes,
+    pick_peaks,
+    segment_spectra,
+    SpectrumConfig,
+    StreamingSpectrum,
+    welch_psd,
+)
 from scipy import signal
 
 FS = 25600.0

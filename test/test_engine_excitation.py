@@ -14,8 +14,14 @@ import pytest
 from rotor_model.cli import main
 from rotor_model.config import load_config
 from rotor_model.engine_excitation import (
-    crank_torque, cycle_angles, cylinder_pressure, EngineExcitation, inertia_series,
-    piston_kinematics, torque_harmonics)
+    crank_torque,
+    cycle_angles,
+    cylinder_pressure,
+    EngineExcitation,
+    inertia_series,
+    piston_kinematics,
+    torque_harmonics,
+)
 from rotor_model.errors import RotorModelError
 import yaml
 
@@ -153,7 +159,7 @@ def test_simulator_drives_the_crank_with_the_first_principles_torque():
     """The simulator's engine-order lines equal the engine-order response to engine.excitation."""
     from rotor_model.assembly import build_model
     from rotor_model.engine_orders import engine_order_response
-    from rotor_monitor.simulator import RigSimulator
+    from rotor_monitor.sim.simulator import RigSimulator
     rig = yaml.safe_load(open('config/smearf_4hp.yaml', encoding='utf-8'))
     rig['engine'] = {'cylinders': 1, 'strokes': 4, 'excitation': GX160}
     cfg = load_config(rig)

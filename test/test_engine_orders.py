@@ -7,8 +7,14 @@ from rotor_model.assembly import build_model
 from rotor_model.cli import main
 from rotor_model.config import load_config
 from rotor_model.engine_orders import (
-    engine_order_response, engine_orders, engine_torques, EngineHarmonic, major_orders,
-    read_harmonics, torsional_links)
+    engine_order_response,
+    engine_orders,
+    engine_torques,
+    EngineHarmonic,
+    major_orders,
+    read_harmonics,
+    torsional_links,
+)
 from rotor_model.errors import RotorModelError
 import yaml
 

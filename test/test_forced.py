@@ -10,8 +10,17 @@ from rotor_model.commands import RPM_PER_RAD_S
 from rotor_model.config import load_config
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import (
-    amplification_factor_half_power, convert_kind, frf, harmonic_response, pick_peaks,
-    response_peaks, SpeedTerms, Unbalance, unbalance_force, unbalance_response)
+    amplification_factor_half_power,
+    convert_kind,
+    frf,
+    harmonic_response,
+    pick_peaks,
+    response_peaks,
+    SpeedTerms,
+    Unbalance,
+    unbalance_force,
+    unbalance_response,
+)
 import scipy.sparse as sp
 import yaml
 

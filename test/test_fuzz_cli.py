@@ -8,7 +8,8 @@ before any work), so each example is bounded in time and memory.
 """
 import os
 
-from hypothesis import example, given, HealthCheck, settings, strategies as st
+from hypothesis import example, given, HealthCheck, settings
+from hypothesis import strategies as st
 import pytest
 from rotor_model.cli import main
 

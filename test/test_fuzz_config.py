@@ -11,7 +11,8 @@ import math
 import os
 import re
 
-from hypothesis import example, given, strategies as st
+from hypothesis import example, given
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 from rotor_model.assembly import build_model

@@ -10,15 +10,15 @@ comparator_node).
 import math
 
 from helpers import sample_prediction
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 from rotor_model.results import FAMILIES, WHIRLS
-from rotor_monitor import messages
 from rotor_monitor.records import VibrationBlock
+from rotor_monitor.ros import messages
 from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-
 
 SPECIALS = st.sampled_from([math.nan, math.inf, -math.inf, 1e300, -1e300, 0.0, -0.0, 2.0 ** 63])
 FLOATS = st.one_of(st.floats(allow_nan=True, allow_infinity=True), SPECIALS)

@@ -16,16 +16,17 @@ import shutil
 import tempfile
 
 from helpers import traffic, write_logs
-from hypothesis import given, HealthCheck, settings, strategies as st
+from hypothesis import given, HealthCheck, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from rotor_monitor.bag_writer import BagRecorder
-from rotor_monitor.block_assembler import BlockAssembler
 from rotor_monitor.cli import main as cli_main
-from rotor_monitor.ingest_pump import FAILED, FINISHED, IngestPump
+from rotor_monitor.ingest.block_assembler import BlockAssembler
+from rotor_monitor.ingest.pump import FAILED, FINISHED, IngestPump
+from rotor_monitor.ingest.sources import open_source
 from rotor_monitor.records import SpeedSample, VibrationBlock
+from rotor_monitor.ros.bag_writer import BagRecorder
 from rotor_monitor.shipped import config_path
-from rotor_monitor.sources import open_source
 
 pytestmark = pytest.mark.timeout(300)
 DATA = Path(__file__).parent / 'data'

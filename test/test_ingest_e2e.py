@@ -18,19 +18,19 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from rotor_monitor import messages
 from rotor_monitor.alarms import separation_pct
-from rotor_monitor.can_codec import RigCodec
+from rotor_monitor.analysis.prediction import compute_prediction
 from rotor_monitor.cli import main as cli_main
-from rotor_monitor.comparator_node import ComparatorNode
-from rotor_monitor.ingest_node import IngestNode
-from rotor_monitor.ingest_pump import FINISHED
-from rotor_monitor.model_node import ModelNode
-from rotor_monitor.prediction import compute_prediction
+from rotor_monitor.commands.simulate import ingest_parameters, open_bus, send_frames
+from rotor_monitor.ingest.can_codec import RigCodec
+from rotor_monitor.ingest.pump import FINISHED
 from rotor_monitor.records import ERROR, OK, STALE, WARN
+from rotor_monitor.ros import messages
+from rotor_monitor.ros.comparator_node import ComparatorNode
+from rotor_monitor.ros.ingest_node import IngestNode
+from rotor_monitor.ros.model_node import ModelNode
 from rotor_monitor.shipped import config_path
-from rotor_monitor.simulate_cmd import ingest_parameters, open_bus, send_frames
-from rotor_monitor.simulator import channel_map_for, RigSimulator, run_frames
+from rotor_monitor.sim.simulator import channel_map_for, RigSimulator, run_frames
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 RIG = config_path('example_rig.yaml')

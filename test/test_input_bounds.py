@@ -15,8 +15,14 @@ import pytest
 from rotor_model import errors
 from rotor_model.cli import main
 from rotor_model.config import load_config, load_document, MAX_CONFIG_BYTES
-from rotor_model.errors import ConfigError, InputFileError, QuantityError, RotorModelError, \
-    UsageError, WorkLimitError
+from rotor_model.errors import (
+    ConfigError,
+    InputFileError,
+    QuantityError,
+    RotorModelError,
+    UsageError,
+    WorkLimitError,
+)
 from rotor_model.units import parse_quantity
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

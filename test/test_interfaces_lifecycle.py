@@ -12,8 +12,8 @@ import can
 import pytest
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rotor_monitor.ingest_node import IngestNode
 from rotor_monitor.records import ERROR, STALE
+from rotor_monitor.ros.ingest_node import IngestNode
 import test_nodes
 
 pytestmark = pytest.mark.ros

@@ -16,10 +16,10 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 from rotor_model.results import FAMILIES, InstabilityOnset, WHIRLS
-from rotor_monitor import messages
-from rotor_monitor.bag_writer import BagRecorder, to_rosbags
+from rotor_monitor.ingest.sources import BagSource, JOINT_STATE, POINT_CLOUD
 from rotor_monitor.records import ModesAtSpeed, VibrationBlock
-from rotor_monitor.sources import BagSource, JOINT_STATE, POINT_CLOUD
+from rotor_monitor.ros import messages
+from rotor_monitor.ros.bag_writer import BagRecorder, to_rosbags
 
 TYPESTORE = messages.register_msgs(get_typestore(Stores.ROS2_KILTED))
 

@@ -19,10 +19,10 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rotor_monitor import messages
-from rotor_monitor.comparator_node import ComparatorNode
-from rotor_monitor.model_node import ModelNode
 from rotor_monitor.records import SpeedSample, WARN
+from rotor_monitor.ros import messages
+from rotor_monitor.ros.comparator_node import ComparatorNode
+from rotor_monitor.ros.model_node import ModelNode
 import test_nodes
 from test_nodes import SMALL, spin_until
 
@@ -89,7 +89,7 @@ def test_two_namespaced_cells_show_typed_topics_and_distinct_diagnostics(ros):
 CHILD = textwrap.dedent("""
     import sys, time
     import rclpy
-    from rotor_monitor import messages
+    from rotor_monitor.ros import messages
     rclpy.init()
     node = rclpy.create_node('other_process_screen', namespace='/cell_x')
     got = []

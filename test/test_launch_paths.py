@@ -24,7 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rotor_monitor import messages
+from rotor_monitor.ros import messages
 import yaml
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

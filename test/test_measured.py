@@ -4,10 +4,17 @@ import os
 import numpy as np
 import pytest
 import pyuff
-
 from rotor_model.errors import RotorModelError
 from rotor_model.measured import (
-    load_measured, MeasuredFRF, overlap_mask, read_csv, read_uff, select, write_csv, write_uff)
+    load_measured,
+    MeasuredFRF,
+    overlap_mask,
+    read_csv,
+    read_uff,
+    select,
+    write_csv,
+    write_uff,
+)
 
 DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'data')
 G_N = 9.80665

@@ -6,8 +6,8 @@ from rclpy.serialization import serialize_message
 from rosbags.serde import SerdeError
 from rosbags.typesys import get_typestore, Stores
 from rotor_model.results import CampbellResult, CriticalSpeed, TrackedMode
-from rotor_monitor import messages as m
 from rotor_monitor.records import AlarmStatus, ERROR, ModesAtSpeed, OverallLevel, WARN
+from rotor_monitor.ros import messages as m
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Float64MultiArray
 

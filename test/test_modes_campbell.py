@@ -134,7 +134,7 @@ def test_campbell_legend_names_every_style_and_marker(tmp_path):
 
 
 def test_model_node_prediction_uses_the_library_default_grid():
-    from rotor_monitor.prediction import compute_prediction
+    from rotor_monitor.analysis.prediction import compute_prediction
     prediction = compute_prediction(_overhung(), n_modes=4, n_speeds=9)
     assert prediction.campbell.speeds_rpm[-1] == pytest.approx(RANGE_FACTOR * 8000)
 

@@ -20,13 +20,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rerun.chunk import RrdReader
 from rosgraph_msgs.msg import Clock
-from rotor_monitor import messages
 from rotor_monitor.cli import main as cli_main
-from rotor_monitor.comparator_node import ComparatorNode
-from rotor_monitor.model_node import ModelNode
 from rotor_monitor.records import ERROR, OK, SpeedSample, STALE, VibrationBlock, WARN
+from rotor_monitor.ros import messages
+from rotor_monitor.ros.comparator_node import ComparatorNode
+from rotor_monitor.ros.model_node import ModelNode
 from sensor_msgs.msg import JointState
-
 
 pytestmark = pytest.mark.ros
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -248,8 +247,8 @@ def test_rotor_monitor_up_in_another_process(ros, tmp_path):
 def test_rotor_monitor_up_with_ingest_replays_a_can_log(ros, tmp_path):
     """`up --ingest`: a simulated CAN log at a critical speed reaches the comparator's alarms."""
     from rotor_model.config import load_config
-    from rotor_monitor.simulate_cmd import ingest_parameters
-    from rotor_monitor.simulator import channel_map_for
+    from rotor_monitor.commands.simulate import ingest_parameters
+    from rotor_monitor.sim.simulator import channel_map_for
     import yaml
     critical_rpm = 1747.0     # the example rig's 1X critical of mode 3
     log = tmp_path / 'steady.log'

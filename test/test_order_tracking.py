@@ -3,9 +3,16 @@ import math
 
 import numpy as np
 import pytest
-from rotor_monitor.order_tracking import (
-    boxcar_gain, OrderPoint, OrderTracker, OrderTrackingConfig, OrderTrackStore, resample_to_angle,
-    ShaftAngle, SpeedBins)
+from rotor_monitor.analysis.order_tracking import (
+    boxcar_gain,
+    OrderPoint,
+    OrderTracker,
+    OrderTrackingConfig,
+    OrderTrackStore,
+    resample_to_angle,
+    ShaftAngle,
+    SpeedBins,
+)
 from rotor_monitor.records import SpeedSample, VibrationBlock
 
 FS = 8192.0

@@ -13,11 +13,11 @@ import shutil
 from helpers import traffic, write_logs
 import numpy as np
 import pytest
-from rotor_monitor.bag_writer import BagRecorder
-from rotor_monitor.block_assembler import BlockAssembler
-from rotor_monitor.ingest_pump import FAILED, FINISHED, IngestPump
+from rotor_monitor.ingest.block_assembler import BlockAssembler
+from rotor_monitor.ingest.pump import FAILED, FINISHED, IngestPump
+from rotor_monitor.ingest.sources import open_source
 from rotor_monitor.records import SpeedSample, VibrationBlock
-from rotor_monitor.sources import open_source
+from rotor_monitor.ros.bag_writer import BagRecorder
 
 N_SPEED = 600
 BLOCK_EVERY = 3
@@ -176,6 +176,7 @@ def test_an_undamaged_bag_and_log_finish(bags, logs):
 def test_the_replay_report_says_where_a_damaged_log_stopped(logs, tmp_path, capsys):
     """Through the CLI: a report of the frames before the damage, and the damage in 'missing'."""
     import json
+
     from rotor_monitor.cli import main as cli_main
     from rotor_monitor.shipped import config_path
     codec, msgs, paths = logs

@@ -19,14 +19,21 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
-from rotor_monitor.bag_writer import BagRecorder, to_rosbags
-from rotor_monitor.block_assembler import BlockAssembler
 from rotor_monitor.cli import main as cli_main
-from rotor_monitor.ingest_pump import FAILED, FINISHED, IngestPump
+from rotor_monitor.ingest.block_assembler import BlockAssembler
+from rotor_monitor.ingest.pump import FAILED, FINISHED, IngestPump
+from rotor_monitor.ingest.sources import (
+    BagSource,
+    frame_typestore,
+    JOINT_STATE,
+    LogSource,
+    open_source,
+    POINT_CLOUD,
+    SourceError,
+)
 from rotor_monitor.records import SpeedSample, VibrationBlock
+from rotor_monitor.ros.bag_writer import BagRecorder, to_rosbags
 from rotor_monitor.shipped import config_path
-from rotor_monitor.sources import (
-    BagSource, frame_typestore, JOINT_STATE, LogSource, open_source, POINT_CLOUD, SourceError)
 
 DATA = Path(__file__).parent / 'data'
 RIG = config_path('example_rig.yaml')
@@ -159,7 +166,7 @@ def test_foreign_and_service_event_topics_are_ignored_and_listed(tmp_path, stora
 
 def vibration_raw(block):
     """Return a VibrationBlock as the CDR bytes our bags hold."""
-    from rotor_monitor import messages
+    from rotor_monitor.ros import messages
     msgtype = recorded_types['/vibration']
     msg = to_rosbags(messages.encode_vibration_typed(block), msgtype, TYPES)
     return TYPES.serialize_cdr(msg, msgtype)
@@ -256,7 +263,7 @@ def test_mcap_we_write_decodes_with_mcap_ros2_support(tmp_path):
 def test_older_padded_bags_we_wrote_still_read(tmp_path):
     """Bags written with rclpy's serialize_message (4 extra bytes on /speed) still replay."""
     serialization = pytest.importorskip('rclpy.serialization')
-    from rotor_monitor import messages
+    from rotor_monitor.ros import messages
     codec, msgs = traffic()
     records = [r for r in assembled(codec, msgs) if isinstance(r, SpeedSample)]
     typestore = get_typestore(Stores.ROS2_KILTED)
@@ -330,8 +337,8 @@ def test_ingest_node_reports_an_unreadable_blf_and_exits_at_the_end(tmp_path, dd
     """A .blf with a smashed header: ERROR on /diagnostics naming the file; shutdown_at_end."""
     rclpy = pytest.importorskip('rclpy')
     from rclpy.parameter import Parameter
-    from rotor_monitor.ingest_node import IngestNode
     from rotor_monitor.records import ERROR
+    from rotor_monitor.ros.ingest_node import IngestNode
     path = tmp_path / 'smashed.blf'
     data = bytearray((DATA / 'canlogs' / 'test_CanMessage.blf').read_bytes())
     data[4:68] = bytes(64)

@@ -11,22 +11,25 @@ import json
 import math
 import os
 
-from helpers import (records, REPLAY_CONFIG as CONFIG, REPLAY_FS as FS, REPLAY_PERTURB as PERTURB,
-                     REPLAY_SETTINGS as SETTINGS, START_NS, write_bag)
+from helpers import records, START_NS, write_bag
+from helpers import REPLAY_CONFIG as CONFIG
+from helpers import REPLAY_FS as FS
+from helpers import REPLAY_PERTURB as PERTURB
+from helpers import REPLAY_SETTINGS as SETTINGS
 import numpy as np
 import pytest
 from rotor_model.campbell import campbell
-from rotor_monitor.can_codec import RigCodec
+from rotor_monitor.analysis.comparator import Comparator
+from rotor_monitor.analysis.prediction import compute_prediction
 from rotor_monitor.cli import main as cli_main
-from rotor_monitor.comparator import Comparator
-from rotor_monitor.messages import decode_prediction, encode_prediction
-from rotor_monitor.prediction import compute_prediction
+from rotor_monitor.ingest.can_codec import RigCodec
+from rotor_monitor.ingest.sources import BagSource
+from rotor_monitor.offline.replay import replay, ReplaySettings
+from rotor_monitor.offline.report import write_report
 from rotor_monitor.records import SpeedSample
-from rotor_monitor.replay import replay, ReplaySettings
-from rotor_monitor.report import write_report
+from rotor_monitor.ros.messages import decode_prediction, encode_prediction
 from rotor_monitor.shipped import config_path
-from rotor_monitor.simulator import channel_map_for, RigSimulator, run_frames
-from rotor_monitor.sources import BagSource
+from rotor_monitor.sim.simulator import channel_map_for, RigSimulator, run_frames
 import yaml
 
 PROFILE = 'runup:500:3300:40s'
@@ -131,7 +134,7 @@ def test_one_process_gives_the_two_process_result(clean):
 @pytest.mark.slow
 def test_a_failed_order_process_loses_nothing(clean, monkeypatch, capsys):
     """If the second process dies, the orders are tracked in this one: the same replay."""
-    import rotor_monitor.replay as replay_module
+    import rotor_monitor.offline.replay as replay_module
     result, _, _, bag = clean
     monkeypatch.setattr(replay_module, '_order_worker', lambda *args: os._exit(3))
     again = replay(bag, CONFIG, ReplaySettings(comparator=SETTINGS.comparator, progress=False))
@@ -166,7 +169,7 @@ def test_report_files_hold_the_same_numbers(clean):
         rows[str(chunk.entity_path)] = rows.get(str(chunk.entity_path), 0) + chunk.num_rows
     assert any(e.startswith('/campbell') for e in rows)
     # Spectra through the whole run (one per RERUN_SPECTRUM_S of bag time), not only at alarms.
-    from rotor_monitor.replay import RERUN_SPECTRUM_S, RERUN_WATERFALL_S
+    from rotor_monitor.offline.replay import RERUN_SPECTRUM_S, RERUN_WATERFALL_S
     sensor = result.channels[0]
     assert rows[f'/spectrum/{sensor}'] >= 0.8 * result.duration_s / RERUN_SPECTRUM_S
     assert rows[f'/waterfall/time/{sensor}'] <= result.duration_s / RERUN_WATERFALL_S + 2

@@ -3,8 +3,8 @@ import types
 
 import pytest
 from rotor_model.results import InstabilityOnset
-from rotor_monitor.prediction import as_received, compute_prediction
-from rotor_monitor.report import instability_onsets
+from rotor_monitor.analysis.prediction import as_received, compute_prediction
+from rotor_monitor.offline.report import instability_onsets
 from rotor_monitor.shipped import config_path
 
 

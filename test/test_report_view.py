@@ -17,10 +17,9 @@ import subprocess
 
 import numpy as np
 import pytest
-from rotor_monitor import report
-from rotor_monitor.replay import replay, ReplaySettings
-from rotor_monitor.simulator import RigSimulator
-
+from rotor_monitor.offline import report
+from rotor_monitor.offline.replay import replay, ReplaySettings
+from rotor_monitor.sim.simulator import RigSimulator
 from test_replay import CONFIG, FS, PERTURB, records, SETTINGS, write_bag
 
 CHROMIUM = shutil.which('chromium') or shutil.which('chromium-browser')

@@ -4,10 +4,10 @@ import socket
 from helpers import read_rrd, rows, S, sample_prediction
 import numpy as np
 from rerun.chunk import RrdReader
-from rotor_monitor.comparator import Comparator, ComparatorConfig
-from rotor_monitor.dsp import SpectrumConfig
+from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig
+from rotor_monitor.analysis.dsp import SpectrumConfig
 from rotor_monitor.records import AlarmEvent, SpeedSample, VibrationBlock, WARN
-from rotor_monitor.rerun_view import RerunSinks, RerunView
+from rotor_monitor.views.rerun_view import RerunSinks, RerunView
 
 
 def column(batches, name):

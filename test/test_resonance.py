@@ -6,10 +6,15 @@ import pytest
 from rotor_model import api684
 from rotor_model.results import CriticalSpeed
 from rotor_model.studies import load_measured
-from rotor_monitor.order_tracking import OrderTracker, OrderTrackStore, SpeedBins
+from rotor_monitor.analysis.order_tracking import OrderTracker, OrderTrackStore, SpeedBins
+from rotor_monitor.analysis.resonance import (
+    calibration_document,
+    compare,
+    half_power,
+    identify,
+    MeasuredResonance,
+)
 from rotor_monitor.records import SpeedSample, VibrationBlock
-from rotor_monitor.resonance import (
-    calibration_document, compare, half_power, identify, MeasuredResonance)
 import yaml
 
 FS = 2048.0

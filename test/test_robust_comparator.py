@@ -12,11 +12,10 @@ from dataclasses import replace
 from helpers import resonance_blocks, sample_prediction
 import numpy as np
 import pytest
-from rotor_monitor.comparator import Comparator, ComparatorConfig, MAX_CHANNELS
-from rotor_monitor.dsp import SpectrumConfig
+from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig, MAX_CHANNELS
+from rotor_monitor.analysis.dsp import SpectrumConfig
+from rotor_monitor.ingest.stamp_window import FUTURE, JUMPS, PAST, StampWindow, StampWindowConfig
 from rotor_monitor.records import OK, SpeedSample, STALE, WARN
-from rotor_monitor.stamp_window import FUTURE, JUMPS, PAST, StampWindow, StampWindowConfig
-
 
 S = 1_000_000_000
 CONFIG = ComparatorConfig(spectrum=SpectrumConfig(nperseg=1024, averages=2))

@@ -20,12 +20,11 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
-from rotor_monitor import messages
-from rotor_monitor.comparator_node import ComparatorNode
-from rotor_monitor.model_node import ModelNode
 from rotor_monitor.records import Prediction, SpeedSample, VibrationBlock, WARN
+from rotor_monitor.ros import messages
+from rotor_monitor.ros.comparator_node import ComparatorNode
+from rotor_monitor.ros.model_node import ModelNode
 from sensor_msgs.msg import JointState
-
 import test_nodes
 from test_nodes import Listener, PREDICTION_TOPICS, spin_until, start_up, warns_at
 

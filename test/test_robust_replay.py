@@ -18,16 +18,18 @@ import subprocess
 import sys
 import time
 
-from helpers import (records, REPLAY_CONFIG as CONFIG, REPLAY_FS as FS, REPLAY_PERTURB as PERTURB,
-                     REPLAY_SETTINGS as SETTINGS, START_NS, write_bag)
+from helpers import records, START_NS, write_bag
+from helpers import REPLAY_CONFIG as CONFIG
+from helpers import REPLAY_FS as FS
+from helpers import REPLAY_PERTURB as PERTURB
+from helpers import REPLAY_SETTINGS as SETTINGS
 import numpy as np
 import pytest
 from rotor_monitor.cli import main as cli_main
+from rotor_monitor.offline.replay import replay, REPORT_FILES
+from rotor_monitor.offline.report import missing_text
 from rotor_monitor.records import SpeedSample, VibrationBlock
-from rotor_monitor.replay import replay, REPORT_FILES
-from rotor_monitor.report import missing_text
-from rotor_monitor.simulator import RigSimulator
-
+from rotor_monitor.sim.simulator import RigSimulator
 
 S = 1_000_000_000
 
@@ -138,7 +140,7 @@ def assert_untouched(out, contents):
 def test_a_failed_report_leaves_the_previous_one_untouched(
         clean_bag, tmp_path, monkeypatch, capsys):
     """write_report failing after summary.json: old report intact, no partial files."""
-    import rotor_monitor.report as report
+    import rotor_monitor.offline.report as report
     bag, _ = clean_bag
     out = tmp_path / 'report'
     contents = old_report(out)
@@ -216,7 +218,7 @@ def test_a_signal_stops_the_replay_cleanly(clean_bag, tmp_path, signum):
 @pytest.mark.slow
 def test_a_result_cut_off_mid_send_falls_back(clean_bag, monkeypatch, capsys):
     """The order process killed while sending its result: no traceback, orders tracked here."""
-    import rotor_monitor.replay as replay_module
+    import rotor_monitor.offline.replay as replay_module
     bag, clean = clean_bag
 
     def dies_mid_send(conn, *args):

@@ -11,18 +11,19 @@ import sys
 import textwrap
 
 import numpy as np
-from rotor_monitor.bag_writer import BagRecorder
 from rotor_monitor.records import SpeedSample, VibrationBlock
+from rotor_monitor.ros.bag_writer import BagRecorder
 from rotor_monitor.shipped import config_path
 
 OFFLINE_MODULES = (
     'rotor_model.cli', 'rotor_model.assembly', 'rotor_model.campbell', 'rotor_model.forced',
-    'rotor_monitor.cli', 'rotor_monitor.sources', 'rotor_monitor.can_codec',
-    'rotor_monitor.block_assembler', 'rotor_monitor.dsp', 'rotor_monitor.order_tracking',
-    'rotor_monitor.alarms', 'rotor_monitor.comparator', 'rotor_monitor.prediction',
-    'rotor_monitor.resonance', 'rotor_monitor.replay', 'rotor_monitor.replay_cmd',
-    'rotor_monitor.report', 'rotor_monitor.simulator', 'rotor_monitor.messages',
-    'rotor_monitor.rerun_view',
+    'rotor_monitor.cli', 'rotor_monitor.ingest.sources', 'rotor_monitor.ingest.can_codec',
+    'rotor_monitor.ingest.block_assembler', 'rotor_monitor.analysis.dsp',
+    'rotor_monitor.analysis.order_tracking', 'rotor_monitor.alarms',
+    'rotor_monitor.analysis.comparator', 'rotor_monitor.analysis.prediction',
+    'rotor_monitor.analysis.resonance', 'rotor_monitor.offline.replay',
+    'rotor_monitor.commands.replay', 'rotor_monitor.offline.report', 'rotor_monitor.sim.simulator',
+    'rotor_monitor.ros.messages', 'rotor_monitor.views.rerun_view',
 )
 
 BLOCKER = textwrap.dedent("""

@@ -8,14 +8,20 @@ import pytest
 from rotor_model.assembly import build_model
 from rotor_model.errors import RotorModelError
 from rotor_model.modal import modes
-from rotor_monitor import simulate_cmd
-from rotor_monitor.block_assembler import BlockAssembler
-from rotor_monitor.can_codec import RigCodec
+from rotor_monitor.commands import simulate as simulate_cmd
+from rotor_monitor.ingest.block_assembler import BlockAssembler
+from rotor_monitor.ingest.can_codec import RigCodec
+from rotor_monitor.ingest.sources import BagSource, LogSource
 from rotor_monitor.records import SpeedSample, VibrationBlock
 from rotor_monitor.shipped import config_path
-from rotor_monitor.simulator import (
-    channel_map_for, Excitation, RigSimulator, RPM, run_frames, SpeedProfile)
-from rotor_monitor.sources import BagSource, LogSource
+from rotor_monitor.sim.simulator import (
+    channel_map_for,
+    Excitation,
+    RigSimulator,
+    RPM,
+    run_frames,
+    SpeedProfile,
+)
 
 EXAMPLE = config_path('example_rig.yaml')
 QUIET = Excitation(broadband_rms_m_s2=0.0, noise_rms_m_s2=0.0)

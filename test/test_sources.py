@@ -5,13 +5,18 @@ import can
 from helpers import assembled, same_records, traffic
 import numpy as np
 import pytest
-
-from rotor_monitor.bag_writer import BagRecorder
-from rotor_monitor.block_assembler import BlockAssembler
-from rotor_monitor.ingest_pump import Backoff, FAILED, IngestPump, RUNNING
+from rotor_monitor.ingest.block_assembler import BlockAssembler
+from rotor_monitor.ingest.pump import Backoff, FAILED, IngestPump, RUNNING
+from rotor_monitor.ingest.sources import (
+    BagSource,
+    BusSource,
+    LogSource,
+    open_source,
+    Source,
+    SourceError,
+)
 from rotor_monitor.records import SpeedSample, VibrationBlock
-from rotor_monitor.sources import (
-    BagSource, BusSource, LogSource, open_source, Source, SourceError)
+from rotor_monitor.ros.bag_writer import BagRecorder
 
 
 @pytest.mark.parametrize('suffix', ['.log', '.asc', '.blf', '.trc'])

@@ -30,7 +30,7 @@ def untyped_public_functions(root: str = ROOT) -> list[str]:
     found = []
     for package in PACKAGES:
         for folder, dirs, files in os.walk(os.path.join(root, package)):
-            dirs[:] = sorted(d for d in dirs if d not in ('__pycache__', 'catalog_migrations'))
+            dirs[:] = sorted(d for d in dirs if d not in ('__pycache__', 'migrations'))
             for name in sorted(files):
                 if name.endswith('.py'):
                     path = os.path.join(folder, name)

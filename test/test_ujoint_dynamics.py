@@ -20,8 +20,13 @@ from rotor_model.config import load_config
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import unbalance_response
 from rotor_model.ujoint import speed_ratio, speed_ratio_slope
-from rotor_model.ujoint_dynamics import (build_ujoint_model, driveline_kinematics, modal_basis,
-                                         stability_map, torsional_criticals)
+from rotor_model.ujoint_dynamics import (
+    build_ujoint_model,
+    driveline_kinematics,
+    modal_basis,
+    stability_map,
+    torsional_criticals,
+)
 from scipy.integrate import solve_ivp
 import yaml
 

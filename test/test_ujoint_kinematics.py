@@ -3,11 +3,17 @@ import math
 
 import numpy as np
 import pytest
-
 from rotor_model.errors import RotorModelError
-from rotor_model.ujoint import (CardanJoint, chain_harmonics, chain_kinematics, cross_moments,
-                                eq4_coefficients, fluctuation_sweep, single_joint_amplitude,
-                                speed_ratio)
+from rotor_model.ujoint import (
+    CardanJoint,
+    chain_harmonics,
+    chain_kinematics,
+    cross_moments,
+    eq4_coefficients,
+    fluctuation_sweep,
+    single_joint_amplitude,
+    speed_ratio,
+)
 
 BETA = math.radians(10.0)
 

@@ -14,8 +14,19 @@ selection and result rows the validation tests share are in ``test/helpers.py``.
 """
 import math
 
-from helpers import (assert_converges, Comparison, elastic_modes, FINE_MESH, MESHES,
-                     relative_errors, section, shaft_rig, STEEL, STIFF, TOLERANCE_PCT)
+from helpers import (
+    assert_converges,
+    Comparison,
+    elastic_modes,
+    FINE_MESH,
+    MESHES,
+    relative_errors,
+    section,
+    shaft_rig,
+    STEEL,
+    STIFF,
+    TOLERANCE_PCT,
+)
 import numpy as np
 import pytest
 from rotor_model.assembly import build_model

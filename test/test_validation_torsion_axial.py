@@ -9,12 +9,20 @@ falling on refinement at the linear element's second order.
 """
 import math
 
-from helpers import (assert_converges, Comparison, elastic_modes, FINE_MESH, MESHES,
-                     relative_errors, shaft_rig, STEEL, TOLERANCE_PCT)
+from helpers import (
+    assert_converges,
+    Comparison,
+    elastic_modes,
+    FINE_MESH,
+    MESHES,
+    relative_errors,
+    shaft_rig,
+    STEEL,
+    TOLERANCE_PCT,
+)
 import numpy as np
 import pytest
 from scipy.optimize import brentq
-
 
 ROD_LENGTH, ROD_DIAMETER = 1.0, 0.05
 AXIAL_STIFF = 1e14      # N/m at the fixed end: 1e-6 of the bar's EA/L, far below the mesh error

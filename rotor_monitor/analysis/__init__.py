@@ -1,0 +1,1 @@
+"""Analysis: spectra, order tracking, resonances, the model prediction and the comparator."""

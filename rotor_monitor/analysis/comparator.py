@@ -1,0 +1,398 @@
+"""
+Live vibration against the prediction: DSP + alarm logic in one object (no ROS).
+
+:class:`Comparator` is fed the decoded records in arrival order
+(:meth:`Comparator.on_speed`, :meth:`Comparator.on_vibration`,
+:meth:`Comparator.on_prediction`) and the clock (:meth:`Comparator.tick`),
+all with message time stamps, so a bag replay reproduces the live alarm
+history. Each call returns a :class:`ComparatorOutput` with the alarm
+events and the spectra, order tracks and peaks for the dashboard. It never
+raises on bad data: problems are counted by the SensorHealthMonitor, and a
+record stamped far from the clock is rejected by a
+:class:`~rotor_monitor.ingest.stamp_window.StampWindow` before any monitor sees
+it (``ComparatorOutput.rejected`` says why), so one bogus stamp cannot move
+the monitors' time.
+
+Every call compares only the alarm levels; a status with its operator text
+is formatted when a level changes (for the event) or when
+:meth:`Comparator.statuses` is asked (the node's publisher), so a 100 Hz
+tach costs little. The shaft angle for the 1x phase is the order tracker's
+:class:`~rotor_monitor.analysis.order_tracking.ShaftAngle` (restarted after a speed
+gap longer than the stale timeout).
+"""
+from collections import deque
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+from rotor_monitor.alarms import (
+    CriticalSpeedConfig,
+    CriticalSpeedMonitor,
+    FirstOut,
+    ISO_20816_ZONES_MM_S,
+    ModelDriftConfig,
+    ModelDriftMonitor,
+    SensorHealthConfig,
+    SensorHealthMonitor,
+    SetpointConfig,
+    VibrationLevelMonitor,
+)
+from rotor_monitor.analysis.dsp import (
+    band_weights,
+    order_amplitudes,
+    pick_peaks,
+    SpectrumConfig,
+    StreamingSpectrum,
+)
+from rotor_monitor.analysis.order_tracking import ShaftAngle
+from rotor_monitor.analysis.prediction import ModeTable, RPM_PER_RAD_S
+from rotor_monitor.ingest.stamp_window import StampWindow, StampWindowConfig
+from rotor_monitor.records import AlarmEvent, LEVEL_NAMES, OverallLevel, STALE
+from rotor_monitor.ros.messages import TOPIC_SPEED, TOPIC_VIBRATION
+
+NS = 1_000_000_000
+# Vibration channels one comparator keeps monitors for: a flood of blocks with ever new
+# channel names must not grow its memory.
+MAX_CHANNELS = 256
+
+
+@dataclass(frozen=True)
+class ComparatorConfig:
+    """
+    Settings of the comparator (every monitor's config plus DSP and orders).
+
+    ``reference_shaft`` JointState name of the shaft the critical speeds
+    refer to ('' = the first entry); ``orders`` orders tracked besides 1x
+    and the prediction's orders; ``level`` vibration setpoints in mm/s RMS;
+    ``passing_multiplier`` setpoint multiplier inside a critical margin;
+    ``peak_count`` / ``peak_prominence_db`` spectral peak picking;
+    ``speed_history_s`` how much speed history order tracking keeps;
+    ``order_tracks`` compute the order amplitudes of every segment (the
+    OrderFrame outputs and the 1x amplitude and phase of the overall
+    levels). No alarm uses them: the offline replay computes them only for
+    its .rrd and tracks orders in the shaft-angle domain for the report;
+    ``stamps`` the plausible distance of a record's stamp from the clock.
+    """
+
+    reference_shaft: str = ''
+    orders: tuple = ()
+    spectrum: SpectrumConfig = SpectrumConfig()
+    critical: CriticalSpeedConfig = CriticalSpeedConfig()
+    level: SetpointConfig = SetpointConfig(ISO_20816_ZONES_MM_S[1], ISO_20816_ZONES_MM_S[2])
+    passing_multiplier: float = 2.0
+    drift: ModelDriftConfig = ModelDriftConfig()
+    health: SensorHealthConfig = SensorHealthConfig()
+    peak_count: int = 8
+    peak_prominence_db: float = 6.0
+    speed_history_s: float = 10.0
+    order_tracks: bool = True
+    stamps: StampWindowConfig = StampWindowConfig()
+
+
+@dataclass
+class OrderFrame:
+    """
+    Order tracks of one spectrum segment.
+
+    ``orders`` (n_orders,); ``amplitude`` (n_orders, n_channels) peak
+    acceleration m/s^2; ``phase_deg`` same shape, against the shaft angle
+    (NaN without a measured angle); ``speed_rpm`` reference speed.
+    """
+
+    stamp_ns: int
+    speed_rpm: float
+    orders: np.ndarray
+    amplitude: np.ndarray
+    phase_deg: np.ndarray
+
+
+@dataclass
+class PeakFrame:
+    """Measured resonance-candidate peaks of one segment: ``freqs_hz`` (k,), at ``speed_rpm``."""
+
+    stamp_ns: int
+    speed_rpm: float
+    freqs_hz: np.ndarray
+
+
+@dataclass
+class ComparatorOutput:
+    """
+    What one call produced: alarm log entries and data for the views.
+
+    ``rejected`` '' or why the record was not used (a StampWindow kind,
+    the SensorHealthMonitor's 'time_backwards', 'nonfinite', 'implausible',
+    'malformed', or 'channel_limit': more than MAX_CHANNELS channel names).
+    """
+
+    events: list = field(default_factory=list)
+    spectra: list = field(default_factory=list)
+    overall: list = field(default_factory=list)
+    orders: list = field(default_factory=list)
+    peaks: list = field(default_factory=list)
+    channels: tuple = ()
+    rejected: str = ''
+
+
+def _row_median(values):
+    """
+    Return the median of each row of ``values`` (n_rows, n), as np.median(axis=1).
+
+    One np.partition along contiguous rows (the upper middle) and the
+    maximum below it: np.median's overhead, and a two-index partition,
+    cost several times more on a spectrum.
+    """
+    n = values.shape[1]
+    mid = n // 2
+    part = np.partition(values, mid, axis=1)
+    if n % 2:
+        return part[:, mid]
+    return 0.5 * (part[:, mid] + part[:, :mid].max(axis=1))
+
+
+class Comparator:
+    """Speed, vibration and prediction in; alarm statuses, events and spectra out."""
+
+    def __init__(self, config=ComparatorConfig(), hardware_id=''):
+        """Start with no prediction, no data (every alarm source STALE)."""
+        self.config = config
+        self.hardware_id = hardware_id
+        self.critical = CriticalSpeedMonitor(config.critical)
+        self.drift = ModelDriftMonitor(config.drift)
+        self.health = SensorHealthMonitor(config.health)
+        self.stamps = StampWindow(config.stamps)
+        self.first_out = FirstOut()
+        self.levels = {}
+        self.prediction = None
+        self._modes = None
+        self._tracked_orders = None
+        self._weights = (None, None)
+        self.channels = ()
+        self._level_alarms = []
+        self.log = deque(maxlen=1000)
+        self._analyzer = None
+        # 1x phase is against the tach angle where the JointState carries one.
+        self._speed = ShaftAngle(config.critical.stale_timeout_s, capacity=4096)
+        self._suspect_until = {}
+        self._last_levels = {}
+        self._last_pairs = None
+        self.speed_rpm = math.nan
+        self.blocks_processed = 0
+        self.samples_processed = 0
+
+    # -- inputs -----------------------------------------------------------
+    def on_prediction(self, prediction):
+        """Use a new Prediction (critical speeds, Campbell) from now on."""
+        self.prediction = prediction
+        self._modes = ModeTable(prediction)
+        self._tracked_orders = None
+        self.critical.set_critical_speeds(prediction.critical_speeds)
+        self.drift = ModelDriftMonitor(self.config.drift)  # matches of the old modes are void
+        return self._finish(ComparatorOutput())
+
+    def on_speed(self, sample):
+        """Feed one SpeedSample; returns the events (critical-speed proximity)."""
+        out = ComparatorOutput()
+        ref = self.config.reference_shaft
+        if ref and ref not in sample.names or not sample.names:
+            self.health.stream['malformed'] += 1
+            out.rejected = 'malformed'
+            return self._finish(out)
+        out.rejected = self.stamps.check(TOPIC_SPEED, sample.stamp_ns)
+        if out.rejected:
+            return self._finish(out)
+        index = sample.names.index(ref) if ref else 0
+        before = dict(self.health.speed)
+        if not self.health.check_speed(sample, index):
+            out.rejected = next((k for k, n in self.health.speed.items()
+                                 if n != before[k] and k != 'samples'), 'malformed')
+            return self._finish(out)
+        omega = float(sample.velocity_rad_s[index])
+        rpm = omega * RPM_PER_RAD_S
+        before = self.critical.implausible
+        events = self.critical.update(sample.stamp_ns, rpm)
+        if self.critical.implausible != before:
+            self.health.speed_problem(sample.stamp_ns, 'implausible')
+            out.rejected = 'implausible'
+            return self._finish(out)
+        position = None if sample.position_rad is None else float(sample.position_rad[index])
+        self._speed.append(sample.stamp_ns, omega, position)
+        self.speed_rpm = rpm
+        if events:
+            out.events.extend(e for e in events if e.kind != 'level')
+        return self._finish(out)
+
+    def on_vibration(self, block):
+        """Feed one VibrationBlock; return events, spectra, overall levels, orders, peaks."""
+        out = ComparatorOutput()
+        if len(self.levels) + sum(name not in self.levels for name in block.channels) > \
+                MAX_CHANNELS:
+            out.rejected = 'channel_limit'
+            return self._finish(out)
+        out.rejected = self.stamps.check(TOPIC_VIBRATION, block.stamp_ns)
+        if out.rejected:
+            return self._finish(out)
+        check = self.health.check_block(block)
+        if check.drop:
+            out.rejected = 'time_backwards'
+            return self._finish(out)
+        cfg = self.config
+        if check.restart or self._analyzer is None or block.channels != self.channels \
+                or self._analyzer.fs != block.sample_rate_hz:
+            self._start_stream(block)
+        end_ns = block.stamp_ns + block.duration_ns
+        hold_ns = int(cfg.spectrum.nperseg * cfg.spectrum.averages * NS / block.sample_rate_hz)
+        for name in np.asarray(block.channels)[check.bad]:
+            self._suspect_until[str(name)] = end_ns + hold_ns
+        frames = self._analyzer.feed(check.samples, block.stamp_ns)
+        self.blocks_processed += 1
+        self.samples_processed += check.samples.size
+        out.spectra = frames
+        for frame in frames:
+            self._analyse(frame, block.sample_rate_hz, out)
+        return self._finish(out)
+
+    def tick(self, now_ns):
+        """Advance the clock (node clock, sim time in a replay): staleness of every source."""
+        self.health.tick(now_ns)
+        self.stamps.tick(now_ns)
+        out = ComparatorOutput()
+        out.events.extend(e for e in self.critical.tick(now_ns) if e.kind != 'level')
+        return self._finish(out, now_ns)
+
+    # -- analysis ---------------------------------------------------------
+    def _start_stream(self, block):
+        """(Re)start the spectra for a new channel set, rate, or after a gap."""
+        self.channels = tuple(block.channels)
+        self._analyzer = StreamingSpectrum(self.config.spectrum, block.sample_rate_hz,
+                                           len(self.channels))
+        for name in self.channels:
+            if name not in self.levels:
+                self.levels[name] = VibrationLevelMonitor(
+                    name, self.config.level, self.config.passing_multiplier)
+        # (source, alarm) of the current channels in statuses() order, read on every output.
+        self._level_alarms = [(self.levels[name].source, self.levels[name].alarm)
+                              for name in self.channels]
+
+    def _orders(self):
+        """Orders tracked (n_orders,): 1x, the prediction's order lines, the configured extras."""
+        if self._tracked_orders is None:
+            orders = {1.0, *self.config.orders}
+            if self.prediction is not None:
+                orders.update(float(o) for o in self.prediction.campbell.orders)
+            self._tracked_orders = np.array(sorted(orders))
+            self._tracked_orders.setflags(write=False)
+        return self._tracked_orders
+
+    def _band_weights(self, freqs_hz, band):
+        """Return the overall-level weights (2, n_freq) of this grid and band (kept)."""
+        key = (freqs_hz.size, float(freqs_hz[1]), band)
+        if self._weights[0] != key:
+            self._weights = (key, band_weights(freqs_hz, band))
+        return self._weights[1]
+
+    def _analyse(self, frame, fs, out):
+        """Overall levels, order tracks, peaks and alarms of one spectrum segment."""
+        cfg = self.config
+        band = (cfg.spectrum.band_hz[0], min(cfg.spectrum.band_hz[1], 0.5 * fs))
+        psd = frame.psd.T  # (n_channels, n_freq), contiguous
+        acc, velocity = np.sqrt(self._band_weights(frame.freqs_hz, band) @ frame.psd)
+        vel_mm_s = velocity * 1e3
+        fresh = self._speed.size and abs(frame.stamp_ns - self._speed.end_ns) <= \
+            cfg.critical.stale_timeout_s * NS
+        rpm = float(self._speed.omega_at(frame.stamp_ns)) * RPM_PER_RAD_S if fresh else math.nan
+        amp_1x = phase_1x = (math.nan,) * len(self.channels)
+        if rpm > 0 and cfg.order_tracks:
+            orders = self._orders()
+            times = frame.start_ns + np.arange(frame.segment.shape[0]) * (NS / fs)
+            theta = self._speed.angle_at(times)
+            amps = order_amplitudes(frame.segment, fs, theta, orders, cfg.spectrum.window)
+            phase = np.degrees(np.angle(amps)) if self._speed.phase_reference == 'tach' \
+                else np.full(amps.shape, math.nan)
+            out.orders.append(OrderFrame(frame.stamp_ns, rpm, orders, np.abs(amps), phase))
+            one = int(np.argmin(np.abs(orders - 1.0)))
+            omega = rpm / RPM_PER_RAD_S
+            amp_1x = (np.abs(amps[one]) / omega * 1e3).tolist()
+            phase_1x = phase[one].tolist()
+        passing = self.critical.passing
+        good = []
+        overall = []
+        columns = zip(self.channels, vel_mm_s.tolist(), acc.tolist(), amp_1x, phase_1x)
+        for i, (name, vel, a, amp, ph) in enumerate(columns):
+            suspect = frame.stamp_ns <= self._suspect_until.get(name, -1)
+            monitor = self.levels[name]
+            if not suspect:
+                good.append(i)
+                monitor.update(vel, frame.stamp_ns, passing)
+            overall.append(OverallLevel(name, frame.stamp_ns, vel, a, amp, ph, rpm,
+                                        monitor.alarm.level))
+        out.overall.append(overall)
+        if good and rpm > 0 and self.prediction is not None:
+            part = psd if len(good) == psd.shape[0] else psd[good]
+            norm = _row_median(part[:, 1:])
+            spectrum = (1.0 / np.where(norm > 0, norm, 1.0)) @ part / len(good)
+            peaks, _ = pick_peaks(frame.freqs_hz, spectrum, cfg.peak_count,
+                                  cfg.peak_prominence_db, band)
+            out.peaks.append(PeakFrame(frame.stamp_ns, rpm, peaks))
+            self.drift.update(frame.stamp_ns, peaks, self._modes.at(rpm),
+                              self._orders() * rpm / 60.0, band)
+
+    # -- outputs ----------------------------------------------------------
+    def _sources(self):
+        """Return [(source, level)] of every alarm source in statuses() order, no formatting."""
+        pairs = [(self.critical.SOURCE, self.critical.level)]
+        pairs += [(source, alarm.level) for source, alarm in self._level_alarms]
+        pairs.append((self.drift.SOURCE, self.drift.level))
+        pairs += self.health.levels(self.channels)
+        return pairs
+
+    def _status(self, source):
+        """Return the AlarmStatus of one source (without the first-out mark)."""
+        if source == self.critical.SOURCE:
+            return self.critical.status()
+        if source == self.drift.SOURCE:
+            return self.drift.status()
+        kind, name = source.split('/', 1)
+        if kind == 'vibration_level':
+            return self.levels[name].status()
+        return self.health.speed_status() if name == 'speed' else \
+            self.health.channel_status(name)
+
+    def statuses(self):
+        """Return every AlarmStatus: critical speed, levels per sensor, drift, sensor health."""
+        statuses = [self.critical.status()]
+        statuses += [self.levels[name].status() for name in self.channels if name in self.levels]
+        statuses.append(self.drift.status())
+        statuses += self.health.statuses(self.channels)
+        self.first_out.update(statuses)
+        return self.first_out.mark(statuses)
+
+    def _finish(self, out, stamp_ns=None):
+        """
+        Add level-change events since the last call and log every event.
+
+        Only the levels are compared on every call; a status (with its
+        operator text) is formatted only for a source whose level changed.
+        """
+        pairs = self._sources()
+        if pairs != self._last_pairs:
+            self._last_pairs = pairs
+            self.first_out.update_levels(pairs)
+            if stamp_ns is None:
+                stamp_ns = self.health.now_ns or 0
+            for source, level in pairs:
+                if self._last_levels.get(source, None) != level:
+                    if source in self._last_levels or level != STALE:
+                        message = self._status(source).message
+                        out.events.append(AlarmEvent(stamp_ns, source, level, 'level',
+                                                     f'{LEVEL_NAMES[level]}: {message}'))
+                    self._last_levels[source] = level
+        if out.events:
+            out.events.sort(key=lambda e: e.stamp_ns)
+            self.log.extend(out.events)
+        out.channels = self.channels
+        return out
+
+    def level_key(self):
+        """Return (source, level) pairs; publish the alarms when this changes."""
+        return tuple(sorted(self._last_levels.items()))

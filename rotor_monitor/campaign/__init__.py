@@ -1,0 +1,1 @@
+"""Campaign history: the run catalog (SQLite/PostgreSQL), many-bag replay, trends."""

@@ -1,0 +1,1 @@
+"""The rotor-monitor subcommands; ``rotor_monitor.cli`` dispatches to them."""

@@ -1,0 +1,1 @@
+"""Ingest: vendor CAN frames and recordings into speed samples and vibration blocks."""

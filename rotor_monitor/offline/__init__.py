@@ -1,0 +1,1 @@
+"""Offline: post-test replay of a recording against the model, and its report."""

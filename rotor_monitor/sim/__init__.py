@@ -1,0 +1,1 @@
+"""Simulation: a synthetic rig that speaks the vendor CAN protocol."""

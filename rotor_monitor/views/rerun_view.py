@@ -1,0 +1,492 @@
+"""
+Test-cell dashboard in Rerun, fed from a queue so ROS callbacks never wait.
+
+:class:`RerunView` takes records (SpeedSample, VibrationBlock, Prediction,
+ComparatorOutput) through :meth:`RerunView.submit`, which only appends to a
+bounded queue (the oldest item is dropped and counted when full); a worker
+thread logs them. Offline (the replay) :meth:`RerunView.log_now` logs in
+the caller's thread instead: no queue, no drops, no back-pressure. Sinks
+(any combination): spawn a viewer, serve gRPC on 127.0.0.1 for a web
+viewer, save an .rrd file.
+
+Entities (timeline ``stamp`` = message time):
+
+* ``speed/rpm`` reference speed; ``signal/<ch>`` decimated acceleration;
+* ``spectrum/<ch>`` latest amplitude spectrum (BarChart, abscissa Hz);
+* ``waterfall/time/<ch>`` spectrogram rows (recent frames x Hz, dB) and
+  ``waterfall/speed/<ch>`` (speed bins x Hz, dB, latest spectrum per bin);
+* ``overall/<ch>/velocity_rms_mm_s``, ``orders/<ch>/<o>x`` order amplitudes
+  (mm/s peak) against time, ``order_tracks/<ch>/<o>x`` the same against
+  speed (2-D plot: x rpm, y mm/s, one point per spectrum frame);
+* ``campbell/modes/<i>``, ``campbell/orders/<o>x``, ``campbell/critical_speeds``,
+  ``campbell/operating_range``, ``campbell/operating_point``,
+  ``campbell/measured_peaks`` (2-D plot: x rpm, y Hz);
+* ``alarms/log`` the alarm log (TextLog).
+
+2-D plots (Campbell, order tracks) are in data units under a root whose
+transform flips y up and scales it to a square view; their views show every
+point logged up to the time cursor, so the worker keeps no growing history.
+
+Offline (``column_rows`` > 0) the time series (speed, overall levels, order
+amplitudes and order tracks) are collected per entity and sent
+``column_rows`` rows at a time with Rerun's columnar ``send_columns``
+instead of one ``log`` call per sample: the calls, not the values, are what
+logging costs.
+"""
+from collections import deque
+from dataclasses import dataclass
+import math
+import os
+import socket
+import subprocess
+import threading
+import time
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+import rerun_cli
+from rotor_monitor.analysis.comparator import ComparatorOutput
+from rotor_monitor.records import (
+    AlarmEvent,
+    ERROR,
+    OK,
+    Prediction,
+    SpeedSample,
+    STALE,
+    VibrationBlock,
+    WARN,
+)
+
+TEXT_LEVEL = {OK: rr.TextLogLevel.INFO, WARN: rr.TextLogLevel.WARN,
+              ERROR: rr.TextLogLevel.ERROR, STALE: rr.TextLogLevel.DEBUG}
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
+# Frequency bins of a waterfall image at most (wider spectra: the loudest bin of each group).
+WATERFALL_BINS = 512
+# Radius of an order-track point (negative: UI points, as rr.Radius.ui_points).
+TRACK_RADIUS = -1.5
+
+
+@dataclass(frozen=True)
+class RerunSinks:
+    """
+    Where the dashboard goes.
+
+    ``spawn`` start a local viewer; ``serve_grpc`` serve on 127.0.0.1 at
+    ``grpc_port`` (a viewer connects to ``rerun+http://127.0.0.1:<port>/proxy``,
+    e.g. through an SSH tunnel); ``save_path`` write an .rrd file ('' = none).
+    """
+
+    spawn: bool = False
+    serve_grpc: bool = False
+    grpc_port: int = 9876
+    save_path: str = ''
+
+    @property
+    def enabled(self):
+        """Return True when at least one sink is chosen."""
+        return self.spawn or self.serve_grpc or bool(self.save_path)
+
+
+def _stamp(ns):
+    """Return integer ns as a numpy datetime64 (ns) for the ``stamp`` timeline."""
+    return np.datetime64(int(ns), 'ns')
+
+
+def _db(values):
+    """Return 20 log10 of an amplitude array (floored at -200 dB)."""
+    return 20.0 * np.log10(np.maximum(values, 1e-10))
+
+
+def _waterfall_tab(name: str):
+    """Return one sensor's tab: the waterfall against time above the one against speed."""
+    mapping = rrb.TensorScalarMapping(colormap='viridis')
+    return rrb.Vertical(
+        rrb.TensorView(origin=f'waterfall/time/{name}',
+                       name=f'{name}: waterfall vs time (frame x Hz, dB)',
+                       scalar_mapping=mapping, view_fit='Fill'),
+        rrb.TensorView(origin=f'waterfall/speed/{name}',
+                       name=f'{name}: waterfall vs speed (speed bin x Hz, dB)',
+                       scalar_mapping=mapping, view_fit='Fill'),
+        name=name)
+
+
+def blueprint(channels: tuple = ()) -> rrb.Blueprint:
+    """
+    Return the test-cell dashboard layout for ``channels`` (sensor names).
+
+    Four tabs, each filling a 1920x1080 window: 'Overview' (speed, overall
+    levels, order amplitudes, latest spectrum, alarm log), 'Campbell' (the
+    Campbell diagram with three fifths of the width, order tracks beside it),
+    'Waterfalls' (a tab per sensor: waterfall against time above waterfall
+    against speed) and 'Signals' (acceleration). Rerun draws plot legends
+    inside the plot: they sit in the top-left corner, where a run-up's rising
+    curves are not, and single-series plots have none (the title names it).
+    """
+    # 2-D plots accumulate points over the whole run (up to the time cursor).
+    history = rrb.VisibleTimeRange('stamp', start=rrb.TimeRangeBoundary.infinite(),
+                                   end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))
+    legend = rrb.PlotLegend(corner=rrb.Corner2D.LeftTop)
+    overview = rrb.Vertical(
+        rrb.Horizontal(
+            rrb.TimeSeriesView(origin='speed', name='Speed (rpm)',
+                               plot_legend=rrb.PlotLegend(visible=False)),
+            rrb.TimeSeriesView(origin='overall', name='Overall velocity RMS (mm/s)',
+                               plot_legend=legend),
+            column_shares=[1, 1]),
+        rrb.Horizontal(
+            rrb.TimeSeriesView(origin='orders', name='Order amplitudes (mm/s peak)',
+                               plot_legend=legend),
+            rrb.BarChartView(origin='spectrum', name='Spectrum (m/s^2 peak vs Hz)',
+                             plot_legend=legend),
+            column_shares=[1, 1]),
+        rrb.TextLogView(origin='alarms', name='Alarm log'),
+        row_shares=[2, 2, 1], name='Overview')
+    campbell = rrb.Horizontal(
+        rrb.Spatial2DView(origin='campbell', name='Campbell (x rpm, y Hz)', time_ranges=history),
+        rrb.Spatial2DView(origin='order_tracks', name='Order tracks (x rpm, y mm/s peak)',
+                          time_ranges=history),
+        column_shares=[3, 2], name='Campbell')
+    waterfalls = rrb.Tabs(*[_waterfall_tab(name) for name in channels], name='Waterfalls') \
+        if channels else rrb.Vertical(rrb.TensorView(origin='waterfall', name='Waterfalls'),
+                                      name='Waterfalls')
+    signals = rrb.Vertical(
+        rrb.TimeSeriesView(origin='signal', name='Acceleration (m/s^2)', plot_legend=legend),
+        name='Signals')
+    return rrb.Blueprint(
+        rrb.Tabs(overview, campbell, waterfalls, signals, active_tab=0),
+        rrb.TimePanel(timeline='stamp'),
+        collapse_panels=True,
+    )
+
+
+class RerunView:
+    """
+    Non-blocking Rerun logger for the comparator's records.
+
+    ``queue_size`` items are buffered; ``decimate_hz`` target rate of the
+    logged time signals; ``max_freq_hz`` top of the logged spectra;
+    ``waterfall_rows`` frames kept in the time waterfall; ``speed_bins``
+    (low, high, step) rpm of the speed waterfall rows; ``waterfall_period_s``
+    message time between two logs of the waterfall images (every spectrum
+    still enters them). Rerun keeps every logged image, so re-logging both
+    whole waterfalls with each spectrum would grow a saved .rrd by about
+    0.5 MB per channel and segment; they are logged as float16 dB, at most
+    WATERFALL_BINS frequency bins wide. ``column_rows`` > 0 (offline) sends
+    the time series in columns of that many rows (see the module docstring;
+    :meth:`close` sends the rest); 0 logs every value as it comes (live).
+    """
+
+    def __init__(self, sinks, application_id='rotor_monitor', recording_id=None,
+                 queue_size=256, decimate_hz=500.0, max_freq_hz=1000.0, waterfall_rows=200,
+                 speed_bins=(0.0, 8000.0, 100.0), start=True, waterfall_period_s=2.0,
+                 column_rows=0):
+        """Open the sinks and start the worker (unless ``start`` is False)."""
+        self.sinks = sinks
+        self.decimate_hz = float(decimate_hz)
+        self.max_freq_hz = float(max_freq_hz)
+        self.waterfall_rows = int(waterfall_rows)
+        self.waterfall_period_ns = int(float(waterfall_period_s) * 1e9)
+        self._waterfall_logged_ns = {}
+        self.speed_edges = np.arange(*speed_bins)
+        self.dropped = 0
+        self.logged = 0
+        self.url = ''
+        self._queue = deque(maxlen=int(queue_size))
+        self._cond = threading.Condition()
+        self._closing = False
+        self._channels = ()
+        self._waterfall = {}
+        self._speed_waterfall = {}
+        self._tracks_scaled = False
+        self.column_rows = int(column_rows)
+        # entity -> (stamps ns, values): rows not yet sent as columns.
+        self._pending = {}
+        self._server = None
+        self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        targets = [rr.FileSink(sinks.save_path)] if sinks.save_path else []
+        if sinks.serve_grpc:
+            self.url = self._start_server(int(sinks.grpc_port))
+            targets.append(rr.GrpcSink(self.url))
+        if sinks.spawn:
+            port = int(sinks.grpc_port) + 1 if sinks.serve_grpc else 9876
+            self.rec.spawn(port=port, connect=False)
+            targets.append(rr.GrpcSink(f'rerun+http://127.0.0.1:{port}/proxy'))
+        if targets:
+            self.rec.set_sinks(*targets)
+        self._worker = threading.Thread(target=self._run, name='rerun_view', daemon=True)
+        if start:
+            self._worker.start()
+
+    def _start_server(self, port, timeout_s=15.0):
+        """
+        Start a Rerun gRPC server bound to 127.0.0.1:``port``; return its URL.
+
+        rr.serve_grpc listens on every interface, so the server is the rerun
+        CLI in a child process with ``--bind 127.0.0.1`` (ended by close()).
+        """
+        env = dict(os.environ, TELEMETRY_ENABLED='false', RERUN_TELEMETRY_ENABLED='false')
+        # The native binary itself (not the python wrapper) so terminate() ends the server.
+        binary = os.environ.get('RERUN_CLI_PATH') or os.path.join(
+            os.path.dirname(rerun_cli.__file__), 'rerun')
+        self._server = subprocess.Popen(
+            [binary, '--serve-grpc', '--bind', '127.0.0.1', '--port', str(port)],
+            env=env, stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if self._server.poll() is not None:
+                break
+            try:
+                socket.create_connection(('127.0.0.1', port), timeout=0.2).close()
+                return f'rerun+http://127.0.0.1:{port}/proxy'
+            except OSError:
+                time.sleep(0.1)
+        self._stop_server()
+        raise RuntimeError(f'rerun_grpc_port={port}: the Rerun gRPC server did not start '
+                           '(port in use?)')
+
+    def _stop_server(self):
+        """End the gRPC server child process, if this view started one."""
+        if self._server is not None:
+            self._server.terminate()
+            try:
+                self._server.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self._server.kill()
+                self._server.wait()
+            self._server = None
+
+    def start(self):
+        """Start the worker thread (when constructed with ``start=False``)."""
+        if not self._worker.is_alive():
+            self._worker.start()
+
+    def submit(self, record):
+        """Queue a record for logging without blocking; False when an older one was dropped."""
+        with self._cond:
+            full = len(self._queue) == self._queue.maxlen
+            if full:
+                self.dropped += 1
+            self._queue.append(record)
+            self._cond.notify()
+        return not full
+
+    def close(self, timeout_s=10.0):
+        """Log what is queued, stop the worker and flush the sinks."""
+        with self._cond:
+            self._closing = True
+            self._cond.notify()
+        if self._worker.is_alive():
+            self._worker.join(timeout_s)
+        self.flush_columns()
+        self.rec.flush()
+        self.rec.disconnect()
+        self._stop_server()
+
+    def _run(self):
+        """Worker: take records off the queue and log them until closed."""
+        while True:
+            with self._cond:
+                while not self._queue and not self._closing:
+                    self._cond.wait()
+                if not self._queue:
+                    return
+                record = self._queue.popleft()
+            self.log_now(record)
+
+    def log_now(self, record):
+        """
+        Log one record in the calling thread, bypassing the queue (offline replay).
+
+        Nothing is dropped and nothing waits for the worker; use it instead of
+        :meth:`submit` on a view made with ``start=False``. A record that cannot
+        be logged is reported in the alarm log, never raised.
+        """
+        try:
+            self._log(record)
+            self.logged += 1
+        except Exception as exc:  # noqa: B902 - the dashboard must never stop the monitor
+            self.rec.log('alarms/log', rr.TextLog(f'dashboard: cannot log '
+                                                  f'{type(record).__name__}: {exc}',
+                                                  level=rr.TextLogLevel.WARN))
+
+    def _log(self, record):
+        """Dispatch one record to its logger."""
+        if isinstance(record, SpeedSample):
+            self._log_speed(record)
+        elif isinstance(record, VibrationBlock):
+            self._log_signal(record)
+        elif isinstance(record, Prediction):
+            self._log_prediction(record)
+        elif isinstance(record, ComparatorOutput):
+            self._log_output(record)
+        elif isinstance(record, AlarmEvent):
+            self._log_events([record])
+        else:
+            raise TypeError(f'unknown record type {type(record).__name__}')
+
+    def _series(self, entity, stamp_ns, value):
+        """
+        Log one row of a time series: a scalar, or an order-track point (x, y).
+
+        With ``column_rows`` the row waits in a column sent when full.
+        """
+        if not self.column_rows:
+            self.rec.set_time('stamp', timestamp=_stamp(stamp_ns))
+            self.rec.log(entity, rr.Scalars(value) if np.ndim(value) == 0 else
+                         rr.Points2D([value], radii=TRACK_RADIUS))
+            return
+        stamps, values = self._pending.setdefault(entity, ([], []))
+        stamps.append(stamp_ns)
+        values.append(value)
+        if len(stamps) >= self.column_rows:
+            self._send_column(entity)
+
+    def _send_column(self, entity):
+        """Send the pending rows of one entity with one send_columns call."""
+        stamps, values = self._pending.pop(entity)
+        index = [rr.TimeColumn('stamp', timestamp=np.array(stamps, 'datetime64[ns]'))]
+        values = np.asarray(values, dtype=float)
+        columns = rr.Scalars.columns(scalars=values) if values.ndim == 1 else \
+            rr.Points2D.columns(positions=values, radii=np.full(len(values), TRACK_RADIUS))
+        self.rec.send_columns(entity, indexes=index, columns=columns)
+
+    def flush_columns(self):
+        """Send every pending time-series row (offline; :meth:`close` calls it)."""
+        for entity in list(self._pending):
+            self._send_column(entity)
+
+    def _log_speed(self, sample):
+        """Log every shaft speed in rpm."""
+        for name, omega in zip(sample.names, sample.velocity_rad_s):
+            self._series(f'speed/{name}', sample.stamp_ns, float(omega) * RPM_PER_RAD_S)
+
+    def _log_signal(self, block):
+        """Log the decimated time signal of every channel (one column send per channel)."""
+        if block.channels != self._channels:
+            self._channels = tuple(block.channels)
+            self.rec.send_blueprint(blueprint(self._channels))
+        step = max(1, int(block.sample_rate_hz // self.decimate_hz))
+        samples = block.samples[::step]
+        times = block.stamp_ns + np.arange(samples.shape[0]) * int(step * 1e9
+                                                                   / block.sample_rate_hz)
+        index = [rr.TimeColumn('stamp', timestamp=times.astype('datetime64[ns]'))]
+        for i, name in enumerate(block.channels):
+            self.rec.send_columns(f'signal/{name}', indexes=index,
+                                  columns=rr.Scalars.columns(scalars=samples[:, i]))
+
+    def _plot_root(self, entity, x_max, y_max):
+        """Flip y up and scale y so an x_max by y_max plot shows square; return the y scale."""
+        scale = x_max / y_max if y_max > 0 else 1.0
+        self.rec.log(entity, rr.Transform3D(scale=[1.0, -scale, 1.0]), static=True)
+        return scale
+
+    def _log_prediction(self, prediction):
+        """Log the predicted Campbell diagram: modes, order lines, critical speeds, range."""
+        camp = prediction.campbell
+        speeds = np.asarray(camp.speeds_rpm, dtype=float)
+        if speeds.size == 0:
+            return
+        f_max = max((float(np.max(m.frequency_hz)) for m in camp.modes), default=100.0)
+        rpm_max = float(speeds[-1])
+        self._plot_root('campbell', rpm_max, f_max)
+        for m in camp.modes:
+            self.rec.log(f'campbell/modes/{m.index}', rr.LineStrips2D(
+                [np.column_stack([speeds, m.frequency_hz])],
+                labels=[f'mode {m.index} {m.family} {m.whirl}'], radii=rr.Radius.ui_points(1.5)),
+                static=True)
+        for order in camp.orders:
+            self.rec.log(f'campbell/orders/{order:g}x', rr.LineStrips2D(
+                [[[0.0, 0.0], [rpm_max, order * rpm_max / 60.0]]], labels=[f'{order:g}x'],
+                colors=[[150, 150, 150]], radii=rr.Radius.ui_points(1.0)), static=True)
+        cs = prediction.critical_speeds
+        self.rec.log('campbell/critical_speeds', rr.Points2D(
+            [[c.rpm, c.frequency_hz] for c in cs] or np.zeros((0, 2)),
+            labels=[f'{c.rpm:.0f} rpm' for c in cs], colors=[[255, 80, 0]],
+            radii=rr.Radius.ui_points(4.0)), static=True)
+        lo, hi = camp.operating_range_rpm
+        if math.isfinite(lo) and math.isfinite(hi):
+            self.rec.log('campbell/operating_range', rr.LineStrips2D(
+                [[[lo, 0.0], [lo, f_max]], [[hi, 0.0], [hi, f_max]]],
+                colors=[[0, 160, 0]], labels=['min', 'max']), static=True)
+
+    def _log_output(self, out):
+        """Log spectra, waterfalls, overall levels, order tracks, peaks and events."""
+        for frame in out.spectra[-1:]:
+            self.rec.set_time('stamp', timestamp=_stamp(frame.stamp_ns))
+            keep = frame.freqs_hz <= self.max_freq_hz
+            freqs = frame.freqs_hz[keep]
+            for i, name in enumerate(out.channels):
+                amplitude = frame.amplitude[keep, i]
+                self.rec.log(f'spectrum/{name}', rr.BarChart(amplitude, abscissa=freqs))
+                self._log_waterfalls(name, _db(amplitude), out)
+        for overall in out.overall[-1:]:
+            for o in overall:
+                self._series(f'overall/{o.sensor}/velocity_rms_mm_s', o.stamp_ns,
+                             float(o.velocity_rms_mm_s))
+        for track in out.orders[-1:]:
+            self._log_orders(track, out.channels)
+        for peaks in out.peaks[-1:]:
+            self.rec.set_time('stamp', timestamp=_stamp(peaks.stamp_ns))
+            self.rec.log('campbell/measured_peaks', rr.Points2D(
+                np.column_stack([np.full(peaks.freqs_hz.size, peaks.speed_rpm),
+                                 peaks.freqs_hz]), colors=[[0, 120, 255]],
+                radii=rr.Radius.ui_points(2.0)))
+        self._log_events(out.events)
+
+    def _log_waterfalls(self, name, row_db, out):
+        """Add a spectrum row to the time waterfall and its speed bin; log both when due."""
+        if row_db.size > WATERFALL_BINS:
+            # The loudest of each group of bins: an image this wide shows every line anyway.
+            group = -(-row_db.size // WATERFALL_BINS)
+            padded = np.pad(row_db, (0, -row_db.size % group), constant_values=-np.inf)
+            row_db = padded.reshape(-1, group).max(axis=1)
+        rows = self._waterfall.setdefault(name, deque(maxlen=self.waterfall_rows))
+        rows.append(row_db)
+        rpm = out.overall[-1][0].speed_rpm if out.overall and out.overall[-1] else math.nan
+        grid = self._speed_waterfall.get(name)
+        if math.isfinite(rpm) and self.speed_edges.size >= 2:
+            if grid is None or grid.shape[1] != row_db.size:
+                grid = np.full((self.speed_edges.size, row_db.size), np.nan, np.float32)
+                self._speed_waterfall[name] = grid
+            k = int(np.clip(np.searchsorted(self.speed_edges, rpm) - 1, 0, grid.shape[0] - 1))
+            grid[k] = row_db
+        stamp = out.spectra[-1].stamp_ns
+        last = self._waterfall_logged_ns.get(name)
+        if last is not None and 0 <= stamp - last < self.waterfall_period_ns:
+            return
+        self._waterfall_logged_ns[name] = stamp
+        self.rec.log(f'waterfall/time/{name}', rr.Tensor(
+            np.array(rows, np.float16), dim_names=['frame', 'frequency']))
+        if grid is not None:
+            self.rec.log(f'waterfall/speed/{name}', rr.Tensor(
+                np.nan_to_num(grid, nan=float(np.nanmin(grid))).astype(np.float16),
+                dim_names=['speed_bin', 'frequency']))
+
+    def _log_orders(self, track, channels):
+        """Log order amplitudes (mm/s peak) against time and against speed."""
+        if not self._tracks_scaled:
+            self._plot_root('order_tracks', max(float(self.speed_edges[-1]), 1.0), 10.0)
+            self._tracks_scaled = True
+        self.rec.set_time('stamp', timestamp=_stamp(track.stamp_ns))
+        omega = track.speed_rpm / RPM_PER_RAD_S
+        velocity = track.amplitude / (track.orders[:, None] * omega) * 1e3
+        self.rec.log('campbell/operating_point', rr.Points2D(
+            np.column_stack([np.full(track.orders.size, track.speed_rpm),
+                             track.orders * track.speed_rpm / 60.0]),
+            labels=[f'{o:g}x' for o in track.orders], colors=[[255, 0, 0]],
+            radii=rr.Radius.ui_points(5.0)))
+        for i, name in enumerate(channels):
+            for j, order in enumerate(track.orders):
+                value = float(velocity[j, i])
+                self._series(f'orders/{name}/{order:g}x', track.stamp_ns, value)
+                self._series(f'order_tracks/{name}/{order:g}x', track.stamp_ns,
+                             (float(track.speed_rpm), value))
+
+    def _log_events(self, events):
+        """Log alarm events to the alarm log."""
+        for event in events:
+            self.rec.set_time('stamp', timestamp=_stamp(event.stamp_ns))
+            self.rec.log('alarms/log', rr.TextLog(f'[{event.source}] {event.message}',
+                                                  level=TEXT_LEVEL.get(event.level)))
