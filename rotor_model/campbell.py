@@ -13,8 +13,14 @@ import math
 import numpy as np
 from rotor_model import api684
 from rotor_model.modal import mac, modes, same_physical_mode
-from rotor_model.results import (CampbellResult, CriticalSpeed, Family, InstabilityOnset,
-                                 TrackedMode, Whirl)
+from rotor_model.results import (
+    CampbellResult,
+    CriticalSpeed,
+    Family,
+    InstabilityOnset,
+    TrackedMode,
+    Whirl,
+)
 from scipy.optimize import linear_sum_assignment
 
 RPM = 60.0 / (2.0 * math.pi)

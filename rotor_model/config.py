@@ -19,8 +19,16 @@ import math
 from typing import Annotated, Any, Literal, Optional
 
 import numpy as np
-from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field,
-                      field_validator, model_validator, ValidationError)
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    field_validator,
+    model_validator,
+    ValidationError,
+)
 from rotor_model.errors import ConfigError, echo, RotorModelError
 from rotor_model.input_files import read_text
 from rotor_model.ujoint import MAX_MISALIGNMENT

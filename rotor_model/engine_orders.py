@@ -26,7 +26,12 @@ import numpy as np
 from rotor_model.engine_excitation import torque_harmonics
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import (
-    harmonic_response, output_matrix, selection_matrix, shaft_speed_ratio, SpeedTerms)
+    harmonic_response,
+    output_matrix,
+    selection_matrix,
+    shaft_speed_ratio,
+    SpeedTerms,
+)
 from rotor_model.units import parse_quantity
 import scipy.sparse as sp
 

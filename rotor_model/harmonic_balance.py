@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
-
 from rotor_model.errors import RotorModelError
 
 

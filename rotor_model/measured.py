@@ -30,7 +30,6 @@ import os
 import re
 
 import numpy as np
-
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import FRF_KINDS, FRF_UNITS
 from rotor_model.input_files import MAX_TABLE_BYTES, read_text

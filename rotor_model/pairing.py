@@ -3,7 +3,7 @@ One pairing of measured resonances with predicted modes, used everywhere.
 
 Hammer-test correlation and calibration (``rotor-model correlate`` /
 ``calibrate``), the post-test replay's critical speeds
-(``rotor_monitor.resonance``), its ``--calibrate-out`` document and the live
+(``rotor_monitor.analysis.resonance``), its ``--calibrate-out`` document and the live
 ``model_drift`` alarm all pair through :func:`pair`:
 
 * one measured peak pairs with at most one prediction and one prediction

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-
 from rotor_model.errors import RotorModelError
 
 # Joint angles at or beyond this lock the joint (1/cos β diverges); real joints stop far below.

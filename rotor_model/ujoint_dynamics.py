@@ -41,8 +41,7 @@ from rotor_model.floquet import floquet
 from rotor_model.forced import unbalance_force
 from rotor_model.harmonic_balance import fourier_series, harmonic_balance, PeriodicSystem
 from rotor_model.modal import modes, RIGID_TOL
-from rotor_model.ujoint import CardanJoint, chain_kinematics, cross_moments, \
-    joint_reference_angles
+from rotor_model.ujoint import CardanJoint, chain_kinematics, cross_moments, joint_reference_angles
 import scipy.linalg as la
 import scipy.sparse.linalg as sla
 

@@ -20,7 +20,6 @@ import re
 from typing import Optional
 
 import pint
-
 from rotor_model.errors import echo, QuantityError
 
 UREG = pint.UnitRegistry()

@@ -12,7 +12,6 @@ import math
 import sys
 
 import numpy as np
-
 from rotor_model.assembly import build_model
 from rotor_model.config import load_config
 from rotor_model.errors import echo, RotorModelError, UsageError, WorkLimitError
@@ -124,7 +123,7 @@ def check_eigen_request(what: str, model, count: int, n_speeds: int = 1) -> None
     Combines :func:`check_mode_count` (``--count``) and :func:`check_work`
     (each speed costs DOF x (count + the tracking margin) units).
     """
-    from rotor_model.campbell import _MARGIN_MODES   # the solver's own margin, one place
+    from rotor_model.campbell import _MARGIN_MODES  # the solver's own margin, one place
     check_mode_count(model, count)
     sought = count + _MARGIN_MODES
     check_work(what, float(n_speeds) * model.ndof * sought,

@@ -3,8 +3,12 @@ import sys
 
 from rotor_model.campbell import campbell, default_speed_range
 from rotor_model.commands import check_eigen_request, load_model, parse_floats, print_json
-from rotor_model.commands.critical_speeds import add_range_options, analysis_document, \
-    print_analysis, requested_speeds
+from rotor_model.commands.critical_speeds import (
+    add_range_options,
+    analysis_document,
+    print_analysis,
+    requested_speeds,
+)
 from rotor_model.commands.modes import warn_conditioning
 
 

@@ -2,10 +2,15 @@
 import math
 
 import numpy as np
-
 from rotor_model.campbell import default_speeds, GRID_STEP, RANGE_FACTOR
-from rotor_model.commands import fmt_af, format_table, parse_range, positive_int, print_json, \
-    RPM_PER_RAD_S
+from rotor_model.commands import (
+    fmt_af,
+    format_table,
+    parse_range,
+    positive_int,
+    print_json,
+    RPM_PER_RAD_S,
+)
 
 MODE_ORDER = ('tracked modes are numbered by damped natural frequency at the first speed '
               '(rigid modes first)')
@@ -93,7 +98,7 @@ def analysis_document(result) -> dict:
 
 def run(args):
     """Compute and print the critical speeds."""
-    from rotor_model.commands.campbell import compute   # campbell imports this module
+    from rotor_model.commands.campbell import compute  # campbell imports this module
     model, result = compute(args)
     if args.json:
         print_json(analysis_document(result))

@@ -6,8 +6,14 @@ frequency grid and the speed are independent inputs.
 """
 import numpy as np
 from rotor_model.assembly import build_model
-from rotor_model.commands import check_work, format_table, parse_range, print_json, \
-    RPM_PER_RAD_S, speed_rpm
+from rotor_model.commands import (
+    check_work,
+    format_table,
+    parse_range,
+    print_json,
+    RPM_PER_RAD_S,
+    speed_rpm,
+)
 from rotor_model.commands.campbell import progress_bar
 from rotor_model.config import load_config
 from rotor_model.errors import echo, InputFileError, UsageError

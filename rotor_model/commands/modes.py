@@ -1,8 +1,15 @@
 """``rotor-model modes CONFIG [--speed RPM] [--count N] [--json]``."""
 import sys
 
-from rotor_model.commands import check_eigen_request, format_table, load_model, mode_record, \
-    positive_int, print_json, RPM_PER_RAD_S
+from rotor_model.commands import (
+    check_eigen_request,
+    format_table,
+    load_model,
+    mode_record,
+    positive_int,
+    print_json,
+    RPM_PER_RAD_S,
+)
 from rotor_model.commands.critical_speeds import fmt_zeta
 from rotor_model.modal import conditioning_warnings, modes, ORDERING
 

@@ -1,6 +1,13 @@
 """``rotor-model shapes CONFIG [--speed RPM] [--count N] [--family F] [--plot PNG] [--json]``."""
-from rotor_model.commands import check_mode_count, format_table, load_model, mode_record, \
-    positive_int, print_json, RPM_PER_RAD_S
+from rotor_model.commands import (
+    check_mode_count,
+    format_table,
+    load_model,
+    mode_record,
+    positive_int,
+    print_json,
+    RPM_PER_RAD_S,
+)
 from rotor_model.modal import LATERAL_SHARE, modes, ORDERING, physical_modes
 from rotor_model.results import FAMILIES
 from rotor_model.shape_plot import dominant_part, plot_mode_shapes

@@ -17,8 +17,13 @@ from rotor_model.config import load_config
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import output_matrix, stations_of, Unbalance
 from rotor_model.ujoint import chain_harmonics, chain_kinematics, fluctuation_sweep
-from rotor_model.ujoint_dynamics import build_ujoint_model, driveline_kinematics, modal_basis, \
-    torsional_criticals, UNSTABLE_TOL
+from rotor_model.ujoint_dynamics import (
+    build_ujoint_model,
+    driveline_kinematics,
+    modal_basis,
+    torsional_criticals,
+    UNSTABLE_TOL,
+)
 
 _RESPONSE_ORDERS = (1, 2, 4)
 

@@ -11,8 +11,14 @@ import math
 import numpy as np
 from rotor_model.assembly import build_model
 from rotor_model.campbell import default_speed_range
-from rotor_model.commands import check_work, finite_float, format_table, parse_range, \
-    print_json, RPM_PER_RAD_S
+from rotor_model.commands import (
+    check_work,
+    finite_float,
+    format_table,
+    parse_range,
+    print_json,
+    RPM_PER_RAD_S,
+)
 from rotor_model.commands.frf import split_list
 from rotor_model.config import load_config
 from rotor_model.errors import UsageError

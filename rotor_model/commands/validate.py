@@ -2,10 +2,12 @@
 import sys
 
 import numpy as np
-
 from rotor_model.commands import format_table, load_model
-from rotor_model.components import bushing_radial_warnings, check_gear_speed_ratios, \
-    part_stiffness_rows
+from rotor_model.components import (
+    bushing_radial_warnings,
+    check_gear_speed_ratios,
+    part_stiffness_rows,
+)
 
 
 def register(sub):
