@@ -43,7 +43,8 @@ def compute(args):
     speeds = requested_speeds(args, model.config)
     check_eigen_request('campbell', model, args.count, len(speeds))
     orders = parse_floats(args.orders, '--orders') if args.orders else None
-    result = campbell(model, speeds, args.count, orders, progress=progress_bar('campbell'))
+    result = campbell(model, speeds, args.count, orders,
+                      progress=None if args.quiet else progress_bar('campbell'))
     if not args.speeds:
         result.speed_range_note = default_speed_range(model.config)[1]
     return model, result

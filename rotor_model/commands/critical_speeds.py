@@ -26,7 +26,7 @@ def register(sub):
 
 
 def add_range_options(parser) -> None:
-    """Add ``--speeds``, ``--orders`` and ``--count``, shared by campbell and critical-speeds."""
+    """Add ``--speeds``, ``--orders``, ``--count``, ``--quiet`` (campbell and critical-speeds)."""
     parser.add_argument('--speeds', metavar='MIN:MAX:COUNT',
                         help=f'reference-shaft speed grid in rpm (default 0 to {RANGE_FACTOR:.2f} '
                              f'x the maximum operating speed, steps of {100 * GRID_STEP:g} %% of '
@@ -35,6 +35,9 @@ def add_range_options(parser) -> None:
     parser.add_argument('--count', type=positive_int, default=12,
                         help='modes to track (default 12; raised to keep both members of a '
                              'pair)')
+    parser.add_argument('--quiet', action='store_true',
+                        help='no progress bar on stderr (it is off anyway when stderr is not a '
+                             'terminal)')
 
 
 def requested_speeds(args, config) -> np.ndarray:
