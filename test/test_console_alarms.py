@@ -146,6 +146,7 @@ def test_console_once_shows_a_published_alarm_array(publisher):
     assert '12.3 mm/s RMS above danger 11.2 mm/s' in out and 'ERROR' in out
 
 
+@pytest.mark.ros
 def test_console_prints_each_change_as_it_comes(publisher):
     """Piped (no terminal): one line per level change and event while arrays arrive."""
     from rotor_monitor.ros import messages
@@ -177,6 +178,7 @@ def test_console_prints_each_change_as_it_comes(publisher):
                          'OK    critical_speed at 1700 rpm: clear of all critical speeds'], out
 
 
+@pytest.mark.ros
 @pytest.mark.skipif(not shutil.which('tmux'), reason='tmux is not installed '
                     '(apt-get install -y tmux)')
 def test_console_live_view_in_a_terminal(publisher, tmp_path):

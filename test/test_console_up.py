@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from ros_helpers import write_params
 from rotor_monitor.records import SpeedSample, WARN
 from rotor_monitor.ros import messages
 from sensor_msgs.msg import JointState
-from test_nodes import write_params
 
 pytestmark = pytest.mark.ros
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -12,12 +12,12 @@ import can
 import pytest
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
+import ros_helpers
 from rotor_monitor.records import ERROR, STALE
 from rotor_monitor.ros.ingest_node import IngestNode
-import test_nodes
 
 pytestmark = pytest.mark.ros
-ros = test_nodes.ros  # rclpy on this session's private domain (pytest finds it by this name)
+ros = ros_helpers.ros  # rclpy on this session's private domain (pytest finds it by this name)
 OK_ = TransitionCallbackReturn.SUCCESS
 
 

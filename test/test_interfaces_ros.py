@@ -19,16 +19,17 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+import ros_helpers
+from ros_helpers import SMALL_MODEL as SMALL
+from ros_helpers import spin_until
 from rotor_monitor.records import SpeedSample, WARN
 from rotor_monitor.ros import messages
 from rotor_monitor.ros.comparator_node import ComparatorNode
 from rotor_monitor.ros.model_node import ModelNode
-import test_nodes
-from test_nodes import SMALL, spin_until
 
 pytestmark = pytest.mark.ros
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-ros = test_nodes.ros  # rclpy on this session's private domain (pytest finds it by this name)
+ros = ros_helpers.ros  # rclpy on this session's private domain (pytest finds it by this name)
 CELLS = ('/cell_a', '/cell_b')
 
 

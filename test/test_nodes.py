@@ -16,9 +16,19 @@ from helpers import sample_prediction
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rerun.chunk import RrdReader
+import ros_helpers
+from ros_helpers import (
+    Listener,
+    PREDICTION_TOPICS,
+    RIG,
+    ROOT,
+    SMALL_MODEL,
+    spin_until,
+    start_up,
+    warns_at,
+)
 from rosgraph_msgs.msg import Clock
 from rotor_monitor.cli import main as cli_main
 from rotor_monitor.records import ERROR, OK, SpeedSample, STALE, VibrationBlock, WARN
@@ -28,57 +38,14 @@ from rotor_monitor.ros.model_node import ModelNode
 from sensor_msgs.msg import JointState
 
 pytestmark = pytest.mark.ros
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RIG = os.path.join(ROOT, 'config', 'example_rig.yaml')
-SMALL = [Parameter('config', value=RIG), Parameter('n_modes', value=4),
-         Parameter('n_speeds', value=9), Parameter('watch_period_s', value=0.2)]
-
-
-@pytest.fixture
-def ros(dds_env):
-    """Initialise rclpy on this session's private domain; yield an executor."""
-    rclpy.init()
-    executor = SingleThreadedExecutor()
-    yield executor
-    executor.shutdown()
-    for node in list(executor.get_nodes()):
-        node.destroy_node()
-    rclpy.try_shutdown()
-
-
-def spin_until(executor, predicate, timeout_s=10.0):
-    """Spin until ``predicate()`` is true; return it (False after the timeout)."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        executor.spin_once(timeout_sec=0.02)
-    return bool(predicate())
-
-
-class Listener:
-    """A node that records every message of some topics (latched QoS where given)."""
-
-    def __init__(self, executor, name, topics, namespace=''):
-        """Subscribe ``topics`` {name: (type, qos)}; messages go to self.got[name]."""
-        self.node = rclpy.create_node(name, namespace=namespace)
-        self.got = {t: [] for t in topics}
-        for topic, (msg_type, qos) in topics.items():
-            self.node.create_subscription(msg_type, topic, self.got[topic].append, qos)
-        executor.add_node(self.node)
-
-
-PREDICTION_TOPICS = {
-    topic: (messages.topic_class(topic), messages.PREDICTION_QOS) for topic in (
-        messages.TOPIC_CRITICAL_SPEEDS, messages.TOPIC_CAMPBELL, messages.TOPIC_MODES)
-}
+ros = ros_helpers.ros  # rclpy on this session's private domain (pytest finds it by this name)
 
 
 def test_late_subscriber_gets_latched_prediction_and_rejection_keeps_it(ros, tmp_path):
     """A subscriber started after the model node gets the prediction; bad updates are refused."""
     rig = tmp_path / 'rig.yaml'
     rig.write_text(open(RIG).read())
-    model = ModelNode(parameter_overrides=[Parameter('config', value=str(rig)), *SMALL[1:]])
+    model = ModelNode(parameter_overrides=[Parameter('config', value=str(rig)), *SMALL_MODEL[1:]])
     ros.add_node(model)
     first = model.prediction
     assert first is not None and len(first.campbell.modes) == 4
@@ -283,38 +250,6 @@ def test_rotor_monitor_up_with_ingest_replays_a_can_log(ros, tmp_path):
         proc.terminate()
         out, _ = proc.communicate(timeout=20)
     assert 'Traceback' not in out, out
-
-
-def write_params(tmp_path):
-    """Write a small parameters file (both nodes) and return its path."""
-    path = tmp_path / 'params.yaml'
-    path.write_text('/**/model_node:\n  ros__parameters:\n    n_modes: 4\n    n_speeds: 9\n'
-                    '/**/comparator_node:\n  ros__parameters:\n    alarm_period_s: 0.2\n')
-    return path
-
-
-def warns_at(ros, late, critical, timeout_s):
-    """Hold the speed at ``critical`` through ``late``'s node; True once the alarm names it."""
-    pub = late.node.create_publisher(JointState, 'speed', messages.SPEED_QOS)
-    assert spin_until(ros, lambda: late.node.count_subscribers('speed') >= 2)
-
-    def warned():
-        now = late.node.get_clock().now().nanoseconds
-        pub.publish(messages.encode_speed(SpeedSample(
-            now, ('xhd',), np.array([critical.rpm * 2 * np.pi / 60]))))
-        status = messages.decode_alarms(late.got['alarms'][-1])[1][0]
-        return status.level == WARN and f'{critical.rpm:.0f} rpm' in status.message
-
-    return spin_until(ros, warned, timeout_s=timeout_s)
-
-
-def start_up(tmp_path, namespace, duration_s, *extra):
-    """Start `rotor-monitor up` on the example rig in a child process under ``namespace``."""
-    return subprocess.Popen(
-        [sys.executable, '-m', 'rotor_monitor.cli', 'up', '--config', RIG, '--namespace',
-         namespace, '--duration', str(duration_s), '--params-file', str(write_params(tmp_path)),
-         *extra], cwd=ROOT, env=dict(os.environ), stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT, text=True)
 
 
 def test_shipped_parameter_files_and_launch_file(ros):

@@ -15,12 +15,16 @@ import shutil
 import struct
 import subprocess
 
+from helpers import records, write_bag
+from helpers import REPLAY_CONFIG as CONFIG
+from helpers import REPLAY_FS as FS
+from helpers import REPLAY_PERTURB as PERTURB
+from helpers import REPLAY_SETTINGS as SETTINGS
 import numpy as np
 import pytest
 from rotor_monitor.offline import report
 from rotor_monitor.offline.replay import replay, ReplaySettings
 from rotor_monitor.sim.simulator import RigSimulator
-from test_replay import CONFIG, FS, PERTURB, records, SETTINGS, write_bag
 
 CHROMIUM = shutil.which('chromium') or shutil.which('chromium-browser')
 NO_CHROMIUM = ('headless Chromium is not installed: apt-get install -y chromium '

@@ -20,19 +20,19 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+import ros_helpers
+from ros_helpers import Listener, PREDICTION_TOPICS, spin_until, start_up, warns_at
 from rotor_monitor.records import Prediction, SpeedSample, VibrationBlock, WARN
 from rotor_monitor.ros import messages
 from rotor_monitor.ros.comparator_node import ComparatorNode
 from rotor_monitor.ros.model_node import ModelNode
 from sensor_msgs.msg import JointState
-import test_nodes
-from test_nodes import Listener, PREDICTION_TOPICS, spin_until, start_up, warns_at
 
 pytestmark = pytest.mark.ros
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RIG = os.path.join(ROOT, 'config', 'example_rig.yaml')
 S = 1_000_000_000
-ros = test_nodes.ros  # rclpy on this session's private domain (pytest finds it by this name)
+ros = ros_helpers.ros  # rclpy on this session's private domain (pytest finds it by this name)
 
 
 def bad_speed_messages(now_ns):
