@@ -3,16 +3,11 @@ import math
 
 import numpy as np
 import pytest
-from rotor_monitor.analysis.order_tracking import (
-    boxcar_gain,
-    OrderPoint,
-    OrderTracker,
-    OrderTrackingConfig,
-    OrderTrackStore,
-    resample_to_angle,
-    ShaftAngle,
-    SpeedBins,
-)
+from rotor_model.errors import ConfigError
+from rotor_monitor.analysis.angle_resampling import boxcar_gain, resample_to_angle
+from rotor_monitor.analysis.order_store import OrderTrackStore, SpeedBins
+from rotor_monitor.analysis.order_tracking import OrderPoint, OrderTracker, OrderTrackingConfig
+from rotor_monitor.analysis.shaft_angle import ShaftAngle
 from rotor_monitor.records import SpeedSample, VibrationBlock
 
 FS = 8192.0
@@ -192,3 +187,11 @@ def test_slow_sweep_is_a_pass_not_steady_running(rate_rpm_s, expected):
             T0 + int(round(t * 1e9)), fs, ('a',), x)).points]
     later = directions[len(directions) // 2:]
     assert len(later) > 100 and set(later) == {expected}
+
+
+def test_bad_orders_error_names_the_orders_given():
+    """An order <= 0 is rejected naming the orders given, even from a one-shot iterator."""
+    with pytest.raises(ConfigError, match=r'orders=\[2\.0, -1\.0\]: need at least one order > 0'):
+        OrderTracker(iter([2.0, -1.0]))
+    with pytest.raises(ConfigError, match=r'order 20 above max_order 16 of samples_per_rev=64'):
+        OrderTracker((1.0, 20.0))

@@ -6,7 +6,8 @@ import pytest
 from rotor_model import api684
 from rotor_model.results import CriticalSpeed
 from rotor_model.studies import load_measured
-from rotor_monitor.analysis.order_tracking import OrderTracker, OrderTrackStore, SpeedBins
+from rotor_monitor.analysis.order_store import OrderTrackStore, SpeedBins
+from rotor_monitor.analysis.order_tracking import OrderTracker
 from rotor_monitor.analysis.resonance import (
     calibration_document,
     compare,

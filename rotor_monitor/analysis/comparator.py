@@ -17,7 +17,7 @@ Every call compares only the alarm levels; a status with its operator text
 is formatted when a level changes (for the event) or when
 :meth:`Comparator.statuses` is asked (the node's publisher), so a 100 Hz
 tach costs little. The shaft angle for the 1x phase is the order tracker's
-:class:`~rotor_monitor.analysis.order_tracking.ShaftAngle` (restarted after a speed
+:class:`~rotor_monitor.analysis.shaft_angle.ShaftAngle` (restarted after a speed
 gap longer than the stale timeout).
 """
 from collections import deque
@@ -44,8 +44,8 @@ from rotor_monitor.analysis.dsp import (
     SpectrumConfig,
     StreamingSpectrum,
 )
-from rotor_monitor.analysis.order_tracking import ShaftAngle
 from rotor_monitor.analysis.prediction import ModeTable, RPM_PER_RAD_S
+from rotor_monitor.analysis.shaft_angle import ShaftAngle
 from rotor_monitor.ingest.stamp_window import StampWindow, StampWindowConfig
 from rotor_monitor.records import AlarmEvent, LEVEL_NAMES, OverallLevel, STALE
 from rotor_monitor.ros.messages import TOPIC_SPEED, TOPIC_VIBRATION

@@ -1,19 +1,13 @@
 """
 Computed order tracking: vibration resampled to the shaft-angle domain (no ROS).
 
-The shaft angle theta(t) comes from the speed samples of the reference
-shaft: integrated from the speed (trapezoid) or, where the JointState
-position carries a tach/encoder angle, the unwrapped measured angle. Between
-speed samples it is the cubic Hermite curve through the angles with the
-speeds as slopes (exact for a linear ramp).
-
-Resampling (Fyfe & Munck computed order tracking) is done by integrating
-the signal over angle and differencing at a uniform angle grid of
-``samples_per_rev`` bins per revolution: each angle sample is the mean of the
-(linearly interpolated) signal over its bin. That box-car average follows
-the speed, so it is an anti-alias filter tracking the orders (nulls on the
-aliases of the low orders); its order response sinc(order/samples_per_rev)
-is divided out of every order amplitude.
+The shaft angle is that of the reference shaft's speed samples
+(:class:`~rotor_monitor.analysis.shaft_angle.ShaftAngle`); the vibration is
+resampled on it by bin means over a uniform angle grid of ``samples_per_rev``
+bins per revolution (:mod:`rotor_monitor.analysis.angle_resampling`, whose
+box-car response is divided out of every order amplitude). The stores that
+accumulate the results of a whole bag are in
+:mod:`rotor_monitor.analysis.order_store`.
 
 Order amplitudes are complex peak accelerations (m/s^2) with the phase
 convention of :func:`rotor_monitor.analysis.dsp.order_amplitudes` (a signal
@@ -22,16 +16,18 @@ over a whole number of revolutions exact orders are orthogonal (no leakage
 between 0.5x, 1x, 1.5x ...). Processing is block by block with bounded state:
 a vibration block is held only until speed samples cover it.
 """
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
 from rotor_model.errors import ConfigError
+from rotor_monitor.analysis.angle_resampling import angle_integral, boxcar_gain, integral_at
 from rotor_monitor.analysis.dsp import order_amplitudes, segment_spectra
 from rotor_monitor.analysis.prediction import RPM_PER_RAD_S
+from rotor_monitor.analysis.shaft_angle import NS, ShaftAngle, TWO_PI
+from rotor_monitor.records import SpeedSample, VibrationBlock
 
-NS = 1_000_000_000
-TWO_PI = 2.0 * math.pi
 DIRECTIONS = ('run-up', 'coast-down', 'steady')
 
 
@@ -62,7 +58,7 @@ class OrderTrackingConfig:
     direction_rate_rpm_s: float = 1.0
     direction_time_constant_s: float = 2.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         """Reject settings that cannot track orders, naming the field."""
         if int(self.samples_per_rev) < 8 or int(self.samples_per_rev) % 2:
             raise ConfigError(f'samples_per_rev={self.samples_per_rev}, must be even and >= 8')
@@ -75,188 +71,10 @@ class OrderTrackingConfig:
             raise ConfigError(f'max_speed_gap_s={self.max_speed_gap_s}, must be > 0 s')
 
     @property
-    def max_order(self):
+    def max_order(self) -> float:
         """Return the highest order the angle sampling resolves (samples_per_rev / 4)."""
         return self.samples_per_rev / 4.0
 
-
-def boxcar_gain(orders, samples_per_rev):
-    """Return the order response sinc(order / samples_per_rev) (n_orders,) of the bin averages."""
-    return np.sinc(np.asarray(orders, dtype=np.float64) / float(samples_per_rev))
-
-
-def angle_integral(theta, samples):
-    """
-    Return the running integral of the signal over angle at the samples.
-
-    ``theta`` (n,) increasing shaft angle (rad); ``samples`` (n, n_channels).
-    Returns (n, n_channels) of the integral of the linearly interpolated
-    signal (trapezoid), 0 at the first sample.
-    """
-    d_theta = np.diff(theta)[:, None]
-    steps = 0.5 * (samples[1:] + samples[:-1]) * d_theta
-    return np.concatenate([np.zeros((1, samples.shape[1])), np.cumsum(steps, axis=0)])
-
-
-def integral_at(theta, samples, integral, grid):
-    """
-    Evaluate the angle integral of a linearly interpolated signal at ``grid``.
-
-    ``theta`` (n,), ``samples`` and ``integral`` (n, n_channels) as from
-    :func:`angle_integral`; ``grid`` (m,) angles inside [theta[0], theta[-1]].
-    Exact for the piecewise-linear signal (quadratic in each interval).
-    """
-    k = np.clip(np.searchsorted(theta, grid, side='right') - 1, 0, theta.size - 2)
-    h = theta[k + 1] - theta[k]
-    s = (grid - theta[k])[:, None]
-    slope = (samples[k + 1] - samples[k]) / np.where(h > 0, h, 1.0)[:, None]
-    return integral[k] + samples[k] * s + 0.5 * slope * s * s
-
-
-def resample_to_angle(theta, samples, grid):
-    """
-    Return the bin means (m - 1, n_channels) of the signal between consecutive ``grid`` angles.
-
-    ``theta`` (n,) increasing shaft angle of each sample (rad), ``samples``
-    (n, n_channels), ``grid`` (m,) increasing angles within the samples.
-    """
-    integral = angle_integral(theta, samples)
-    at_grid = integral_at(theta, samples, integral, grid)
-    return np.diff(at_grid, axis=0) / np.diff(grid)[:, None]
-
-
-class ShaftAngle:
-    """
-    Bounded record of the reference shaft's speed samples and continuous angle.
-
-    :meth:`append` adds one sample (rad/s, optional measured angle in rad);
-    :meth:`angle_at` gives the angle at any covered time (ns). The measured
-    angle, when given, is unwrapped against the integrated speed and
-    replaces it, so phases are against the key phasor
-    (``phase_reference`` 'tach'); otherwise against the integrated angle of
-    the first sample after a restart ('integrated').
-    """
-
-    def __init__(self, max_gap_s=1.0, capacity=256):
-        """Keep up to ``capacity`` samples; a gap longer than ``max_gap_s`` restarts."""
-        self.max_gap_ns = int(max_gap_s * NS)
-        self.t = np.zeros(capacity, np.int64)
-        self.omega = np.zeros(capacity)
-        self.angle = np.zeros(capacity)
-        self.size = 0
-        self.restarts = 0
-        self.phase_reference = 'integrated'
-        self._last = None
-
-    def reset(self):
-        """Forget every sample (the next one starts a new angle reference)."""
-        self.size = 0
-        self.phase_reference = 'integrated'
-
-    @property
-    def start_ns(self):
-        """Time (ns) of the oldest kept sample, or None."""
-        return int(self.t[0]) if self.size else None
-
-    @property
-    def end_ns(self):
-        """Time (ns) of the newest sample, or None."""
-        return int(self.t[self.size - 1]) if self.size else None
-
-    def append(self, stamp_ns, omega, position=math.nan):
-        """
-        Add one speed sample; return True if it restarted the angle (gap or first).
-
-        Samples not later than the last one are ignored (returns False).
-        """
-        restarted = False
-        # The newest sample as Python scalars: numpy scalar indexing per call costs more.
-        last_t, last_omega, last_angle = self._last if self.size else (None, None, None)
-        if self.size and stamp_ns <= last_t:
-            return False
-        if self.size and stamp_ns - last_t > self.max_gap_ns:
-            self.reset()
-            self.restarts += 1
-        if self.size == self.t.size:
-            self.trim(int(self.t[self.size // 2]))
-        measured = position is not None and math.isfinite(position)
-        if not self.size:
-            restarted = True
-            angle = float(position) if measured else 0.0
-            self.phase_reference = 'tach' if measured else 'integrated'
-        else:
-            dt = (stamp_ns - last_t) / NS
-            angle = last_angle + 0.5 * (omega + last_omega) * dt
-            if measured:
-                if self.phase_reference != 'tach':
-                    # First angle reading: move the whole record onto the key phasor.
-                    shift = float(position) - angle
-                    self.angle[:self.size] += shift
-                    angle += shift
-                    self.phase_reference = 'tach'
-                angle = position + TWO_PI * round((angle - position) / TWO_PI)
-        i = self.size
-        self.t[i], self.omega[i], self.angle[i] = stamp_ns, omega, angle
-        # Read back: the stored (int64, float64) values are what angle_at uses.
-        self._last = (int(self.t[i]), float(self.omega[i]), float(self.angle[i]))
-        self.size += 1
-        return restarted
-
-    def trim(self, before_ns):
-        """Drop samples no longer needed for times >= ``before_ns`` (keeps one before it)."""
-        k = int(np.searchsorted(self.t[:self.size], before_ns, side='right')) - 1
-        if k > 0:
-            n = self.size - k
-            for a in (self.t, self.omega, self.angle):
-                a[:n] = a[k:self.size]
-            self.size = n
-
-    def angle_at(self, times_ns):
-        """
-        Return the shaft angle (rad) at ``times_ns`` (n,) int64.
-
-        Cubic Hermite between samples (angles, speeds as slopes); outside
-        the record the angle runs on at the first / last sample's speed (a
-        cubic extrapolated past its interval amplifies speed noise).
-        """
-        t, w, a = self.t[:self.size], self.omega[:self.size], self.angle[:self.size]
-        times_ns = np.asarray(times_ns)
-        if self.size < 2:
-            return a[0] + w[0] * (times_ns - t[0]) / NS
-        k = np.clip(self._interval(times_ns) - 1, 0, self.size - 2)
-        h = (t[k + 1] - t[k]) / NS
-        s = np.clip((times_ns - t[k]) / NS / h, 0.0, 1.0)
-        a0, a1, hw0, hw1 = a[k], a[k + 1], h * w[k], h * w[k + 1]
-        # Hermite basis collected in powers of s (Horner form).
-        theta = a0 + s * (hw0 + s * (3.0 * (a1 - a0) - 2.0 * hw0 - hw1 +
-                                     s * (2.0 * (a0 - a1) + hw0 + hw1)))
-        if np.any(times_ns > t[-1]) or np.any(times_ns < t[0]):
-            # Beyond the record: constant speed from the nearest end.
-            theta = theta + np.where(times_ns > t[-1], w[-1] * (times_ns - t[-1]) / NS, 0.0) + \
-                np.where(times_ns < t[0], w[0] * (times_ns - t[0]) / NS, 0.0)
-        return theta
-
-    def _interval(self, times_ns):
-        """
-        Return searchsorted(t, times_ns, side='right') (n,) over the kept samples.
-
-        Searched only among the samples around [min, max] of ``times_ns``: the
-        whole record (up to ``capacity`` samples) is mostly far older.
-        """
-        t = self.t[:self.size]
-        low, high = np.min(times_ns), np.max(times_ns)
-        if math.isfinite(low) and math.isfinite(high):
-            # Integer keys (a float key converts the whole int64 record), one sample of
-            # slack for float rounding, then checked as searchsorted compares.
-            first = max(int(np.searchsorted(t, math.floor(low), side='right')) - 2, 0)
-            last = min(int(np.searchsorted(t, math.floor(high), side='right')) + 1, t.size)
-            if (first == 0 or t[first - 1] <= low) and (last == t.size or t[last] > high):
-                return np.searchsorted(t[first:last], times_ns, side='right') + first
-        return np.searchsorted(t, times_ns, side='right')
-
-    def omega_at(self, times_ns):
-        """Return the shaft speed (rad/s) at ``times_ns``, linear between samples."""
-        return np.interp(times_ns, self.t[:self.size], self.omega[:self.size])
 
 
 @dataclass
@@ -299,8 +117,8 @@ class OrderSpectrum:
 class OrderTrackerOutput:
     """What one call produced: order-track points and order spectra, oldest first."""
 
-    points: list
-    spectra: list
+    points: list[OrderPoint] = field(default_factory=list)
+    spectra: list[OrderSpectrum] = field(default_factory=list)
 
 
 class OrderTracker:
@@ -317,12 +135,23 @@ class OrderTracker:
     at most one order spectrum.
     """
 
-    def __init__(self, orders, config=OrderTrackingConfig(), reference_shaft=''):
+    # Time-domain state, set by _restart_stream: pending samples not yet covered by speed,
+    # their count, the stamp (ns) of the first one (0 while none) and the expected stamp of
+    # the next block.
+    _pending: list[np.ndarray]
+    _pending_n: int
+    _pending_start: int
+    _next_ns: int | None
+
+    def __init__(self, orders: Iterable[float],
+                 config: OrderTrackingConfig = OrderTrackingConfig(),
+                 reference_shaft: str = '') -> None:
         """Track ``orders`` with ``config``."""
         self.config = config
-        self.orders = np.asarray(sorted(float(o) for o in orders), dtype=np.float64)
+        given = [float(o) for o in orders]
+        self.orders = np.asarray(sorted(given), dtype=np.float64)
         if not self.orders.size or np.any(self.orders <= 0):
-            raise ConfigError(f'orders={list(orders)}: need at least one order > 0')
+            raise ConfigError(f'orders={given}: need at least one order > 0')
         if self.orders[-1] > config.max_order:
             raise ConfigError(f'order {self.orders[-1]:g} above max_order {config.max_order:g} '
                               f'of samples_per_rev={config.samples_per_rev}')
@@ -330,24 +159,24 @@ class OrderTracker:
         self.min_chunk = 2048
         self.angle = ShaftAngle(config.max_speed_gap_s)
         self.gain = boxcar_gain(self.orders, config.samples_per_rev)
-        self.channels = ()
+        self.channels: tuple[str, ...] = ()
         self.fs = math.nan
         self.counters = {'points': 0, 'spectra': 0, 'restarts': 0, 'dropped_samples': 0}
         self._rate_rpm_s = 0.0
-        self._last_point = None
+        self._last_point: tuple[int, float] | None = None
         self._restart_stream()
 
     # -- inputs -----------------------------------------------------------
-    def on_speed(self, sample):
+    def on_speed(self, sample: SpeedSample) -> OrderTrackerOutput:
         """Feed one SpeedSample (reference shaft chosen by name)."""
         names = tuple(sample.names)
         ref = self.reference_shaft
         if not names or (ref and ref not in names):
-            return OrderTrackerOutput([], [])
+            return OrderTrackerOutput()
         i = names.index(ref) if ref else 0
         omega = float(sample.velocity_rad_s[i])
         if not math.isfinite(omega):
-            return OrderTrackerOutput([], [])
+            return OrderTrackerOutput()
         position = math.nan if sample.position_rad is None else float(sample.position_rad[i])
         if self.angle.append(int(sample.stamp_ns), omega, position):
             self._restart_angle()
@@ -355,13 +184,13 @@ class OrderTracker:
         if self._pending_n and (sample.stamp_ns - self._pending_start) * self.fs >= \
                 self.min_chunk * NS:
             return self._advance()
-        return OrderTrackerOutput([], [])
+        return OrderTrackerOutput()
 
-    def on_vibration(self, block):
+    def on_vibration(self, block: VibrationBlock) -> OrderTrackerOutput:
         """Feed one VibrationBlock; a gap or a channel/rate change restarts the stream."""
         n = block.samples.shape[0]
         if not n:
-            return OrderTrackerOutput([], [])
+            return OrderTrackerOutput()
         fs = float(block.sample_rate_hz)
         if tuple(block.channels) != self.channels or fs != self.fs:
             self.channels, self.fs = tuple(block.channels), fs
@@ -370,7 +199,7 @@ class OrderTracker:
             self._restart_stream()
         samples = np.asarray(block.samples, dtype=np.float64)
         samples = np.where(np.isfinite(samples), samples, 0.0)
-        if self._pending_start is None:
+        if not self._pending_n:
             self._pending_start = int(block.stamp_ns)
         self._pending.append(samples)
         self._pending_n += n
@@ -389,7 +218,7 @@ class OrderTracker:
     # -- state ------------------------------------------------------------
     def _restart_stream(self):
         """Drop time and angle samples (new stream, gap or channel change)."""
-        self._pending, self._pending_n, self._pending_start = [], 0, None
+        self._pending, self._pending_n, self._pending_start = [], 0, 0
         self._next_ns = None
         self._restart_angle()
 
@@ -415,7 +244,7 @@ class OrderTracker:
         covered = int(np.searchsorted(times, self.angle.end_ns, side='right'))
         self.counters['dropped_samples'] += early
         if covered >= self._pending_n:
-            self._pending, self._pending_n, self._pending_start = [], 0, None
+            self._pending, self._pending_n, self._pending_start = [], 0, 0
         else:
             self._pending = [data[covered:]]
             self._pending_n -= covered
@@ -426,7 +255,7 @@ class OrderTracker:
 
     def _advance(self):
         """Resample what the speed covers, emit complete order points and spectra."""
-        out = OrderTrackerOutput([], [])
+        out = OrderTrackerOutput()
         taken = self._take_covered()
         if taken is None:
             return out
@@ -582,170 +411,3 @@ class OrderTracker:
                              amplitude[0][keep] / gain)
 
 
-class SpeedBins:
-    """
-    Log-spaced speed bins (rpm) shared by the bounded accumulators.
-
-    ``low_rpm`` .. ``high_rpm`` split into bins ``width_pct`` percent wide;
-    :meth:`index` maps speeds to bin numbers (-1 outside).
-    """
-
-    def __init__(self, low_rpm, high_rpm, width_pct):
-        """Cover [low_rpm, high_rpm] with bins of ``width_pct`` % of their speed."""
-        if not 0 < low_rpm < high_rpm or not width_pct > 0:
-            raise ConfigError(f'speed bins {low_rpm:g}..{high_rpm:g} rpm, {width_pct:g} %: '
-                              'need 0 < low < high and width > 0')
-        self.step = math.log1p(width_pct / 100.0)
-        self.low = float(low_rpm)
-        self.count = int(math.ceil(math.log(high_rpm / low_rpm) / self.step))
-        self.centres_rpm = self.low * np.exp((np.arange(self.count) + 0.5) * self.step)
-
-    def index(self, rpm):
-        """Return the bin index of each speed in ``rpm`` (array or float), -1 outside the bins."""
-        if isinstance(rpm, float):
-            if not rpm > self.low or not math.isfinite(rpm):
-                return -1
-            i = int(math.log(rpm / self.low) / self.step)
-            return i if i < self.count else -1
-        with np.errstate(divide='ignore', invalid='ignore'):
-            i = np.floor(np.log(np.asarray(rpm, dtype=np.float64) / self.low) / self.step)
-        i = np.where(np.isfinite(i), i, -1).astype(np.int64)
-        return np.where((i >= 0) & (i < self.count), i, -1)
-
-
-class OrderTrackStore:
-    """
-    Order tracks against speed, binned so memory does not grow with bag length.
-
-    Per direction (DIRECTIONS), speed bin, order and channel it keeps the
-    point count, the sum of speeds, of the complex amplitudes and of their
-    moduli. :meth:`track` returns the mean track of one order and channel.
-    """
-
-    def __init__(self, orders, channels, bins):
-        """Accumulate ``orders`` (n_orders,) of ``channels`` in SpeedBins ``bins``."""
-        self.orders = np.asarray(orders, dtype=np.float64)
-        self.channels = tuple(channels)
-        self.bins = bins
-        shape = (len(DIRECTIONS), bins.count, self.orders.size, len(self.channels))
-        self.count = np.zeros(shape[:2] + shape[3:], np.int64)
-        self.rpm_sum = np.zeros(shape[:2] + shape[3:])
-        self.vector_sum = np.zeros(shape, np.complex128)
-        self.modulus_sum = np.zeros(shape)
-        self.outside = 0
-        self.phase_references = set()
-
-    def add(self, point, channels=None, valid=None):
-        """
-        Add one OrderPoint.
-
-        ``channels`` names its amplitude columns (default: this store's);
-        unknown names are ignored; ``valid`` (n_columns,) bool drops the
-        columns of a sensor with bad data at that time.
-        """
-        self.add_points([point], channels, None if valid is None else np.asarray(valid)[None, :])
-
-    def add_points(self, points, channels=None, valid=None):
-        """
-        Add OrderPoints ``points`` (list) at once, as :meth:`add` one by one.
-
-        ``channels`` as in :meth:`add`; ``valid`` (n_points, n_columns) bool
-        or None. The sums are accumulated in the points' order (np.add.at),
-        so they equal those of :meth:`add`.
-        """
-        if not points:
-            return
-        names = self.channels if channels is None else tuple(channels)
-        columns = [(k, self.channels.index(n)) for k, n in enumerate(names) if n in self.channels]
-        bins = np.array([self.bins.index(float(p.speed_rpm)) for p in points], np.int64)
-        inside = bins >= 0
-        self.outside += int(np.count_nonzero(~inside))
-        if not columns or not inside.any():
-            return
-        src, dst = (np.array(c) for c in zip(*columns))
-        keep = np.ones((len(points), src.size), bool) if valid is None \
-            else np.asarray(valid, bool)[:, src]
-        keep &= inside[:, None]
-        d = np.array([DIRECTIONS.index(p.direction) for p in points])[:, None]
-        i = bins[:, None]
-        amplitude = np.where(keep[:, None, :],
-                             np.stack([p.amplitude[:, src] for p in points]), 0.0)
-        rpm = np.array([p.speed_rpm for p in points], np.float64)[:, None]
-        np.add.at(self.count, (d, i, dst[None, :]), keep.astype(np.int64))
-        np.add.at(self.rpm_sum, (d, i, dst[None, :]), np.where(keep, rpm, 0.0))
-        index = (d[:, :, None], i[:, :, None], np.arange(self.orders.size)[None, :, None],
-                 dst[None, None, :])
-        np.add.at(self.vector_sum, index, amplitude)
-        np.add.at(self.modulus_sum, index, np.abs(amplitude))
-        self.phase_references.update(p.phase_reference for k, p in enumerate(points)
-                                     if keep[k].any())
-
-    def track(self, order, channel, directions=DIRECTIONS):
-        """
-        Return (rpm, amplitude, vector) of one order track, sorted by speed.
-
-        ``amplitude`` (k,) mean peak acceleration m/s^2 per occupied bin;
-        ``vector`` (k,) complex mean (phase against the angle reference);
-        ``directions`` which passes to merge (e.g. ('run-up',)).
-        """
-        j = int(np.argmin(np.abs(self.orders - float(order))))
-        c = self.channels.index(channel)
-        d = [DIRECTIONS.index(x) for x in directions]
-        count = self.count[d, :, c].sum(axis=0)
-        keep = count > 0
-        n = count[keep]
-        rpm = self.rpm_sum[d, :, c].sum(axis=0)[keep] / n
-        amplitude = self.modulus_sum[d][:, :, j, c].sum(axis=0)[keep] / n
-        vector = self.vector_sum[d][:, :, j, c].sum(axis=0)[keep] / n
-        return rpm, amplitude, vector
-
-
-class OrderSpectrumStore:
-    """
-    Mean order spectra per speed bin (an order map), bounded like OrderTrackStore.
-
-    ``amplitude_sum`` (n_bins, n_orders, n_channels) and ``count`` (n_bins,)
-    over all directions; :meth:`mean` gives (rpm (k,), amplitude (k, n_orders,
-    n_channels)) of the occupied bins.
-    """
-
-    def __init__(self, channels, bins):
-        """Accumulate the order spectra of ``channels`` in SpeedBins ``bins``."""
-        self.channels = tuple(channels)
-        self.bins = bins
-        self.orders = None
-        self.count = np.zeros(bins.count, np.int64)
-        self.amplitude_sum = None
-
-    def add(self, spectrum, channels=None):
-        """Add one OrderSpectrum (columns named by ``channels``, default this store's)."""
-        i = int(self.bins.index(spectrum.speed_rpm))
-        names = self.channels if channels is None else tuple(channels)
-        if i < 0 or names != self.channels:
-            return
-        if self.orders is None:
-            self.orders = spectrum.orders
-            self.amplitude_sum = np.zeros((self.bins.count,) + spectrum.amplitude.shape)
-        if spectrum.amplitude.shape != self.amplitude_sum.shape[1:]:
-            return
-        self.count[i] += 1
-        self.amplitude_sum[i] += spectrum.amplitude
-
-    def mean(self):
-        """Return (rpm (k,), amplitude (k, n_orders, n_channels)) of the occupied bins."""
-        keep = self.count > 0
-        if self.amplitude_sum is None or not keep.any():
-            return np.zeros(0), np.zeros((0, 0, len(self.channels)))
-        return self.bins.centres_rpm[keep], \
-            self.amplitude_sum[keep] / self.count[keep][:, None, None]
-
-
-def displacement_amplitude(rpm, order, acceleration):
-    """
-    Return displacement amplitude (m peak) of an order's acceleration (m/s^2 peak).
-
-    ``rpm`` (k,) reference speed; the order's angular frequency is
-    order * rpm / RPM_PER_RAD_S.
-    """
-    omega = float(order) * np.asarray(rpm, dtype=np.float64) / RPM_PER_RAD_S
-    return np.asarray(acceleration) / np.maximum(omega, 1e-12) ** 2

@@ -29,7 +29,7 @@ import numpy as np
 from rotor_model import api684
 from rotor_model.pairing import DEFAULT_TOLERANCE_PCT, pair
 from rotor_model.results import CriticalSpeed
-from rotor_monitor.analysis.order_tracking import displacement_amplitude
+from rotor_monitor.analysis.order_store import displacement_amplitude
 from scipy.signal import find_peaks
 
 PASSES = ('run-up', 'coast-down')

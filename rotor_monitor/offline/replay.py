@@ -50,13 +50,8 @@ from rotor_model.config import load_config
 from rotor_model.errors import RotorModelError
 from rotor_monitor.alarms import SensorHealthMonitor
 from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig
-from rotor_monitor.analysis.order_tracking import (
-    OrderSpectrumStore,
-    OrderTracker,
-    OrderTrackingConfig,
-    OrderTrackStore,
-    SpeedBins,
-)
+from rotor_monitor.analysis.order_store import OrderSpectrumStore, OrderTrackStore, SpeedBins
+from rotor_monitor.analysis.order_tracking import OrderTracker, OrderTrackingConfig
 from rotor_monitor.analysis.prediction import as_received, compute_prediction, RPM_PER_RAD_S
 from rotor_monitor.analysis.resonance import (
     compare,

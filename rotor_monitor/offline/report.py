@@ -49,7 +49,8 @@ from matplotlib.ticker import FuncFormatter, MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 from rotor_model.results import CriticalSpeed  # noqa: E402
 from rotor_monitor.alarms import ISO_20816_ZONES_MM_S  # noqa: E402
-from rotor_monitor.analysis.order_tracking import DIRECTIONS, displacement_amplitude  # noqa: E402
+from rotor_monitor.analysis.order_store import displacement_amplitude  # noqa: E402
+from rotor_monitor.analysis.order_tracking import DIRECTIONS  # noqa: E402
 from rotor_monitor.analysis.resonance import (  # noqa: E402
     CriticalSpeedComparison,
     ResonanceConfig,

@@ -1,0 +1,155 @@
+"""
+Continuous shaft angle of the reference shaft from its speed samples (no ROS).
+
+The shaft angle theta(t) comes from the speed samples of the reference
+shaft: integrated from the speed (trapezoid) or, where the JointState
+position carries a tach/encoder angle, the unwrapped measured angle. Between
+speed samples it is the cubic Hermite curve through the angles with the
+speeds as slopes (exact for a linear ramp). The order tracker
+(:mod:`rotor_monitor.analysis.order_tracking`) and the comparator resample
+vibration on this angle.
+"""
+import math
+
+import numpy as np
+
+NS = 1_000_000_000
+TWO_PI = 2.0 * math.pi
+
+
+class ShaftAngle:
+    """
+    Bounded record of the reference shaft's speed samples and continuous angle.
+
+    :meth:`append` adds one sample (rad/s, optional measured angle in rad);
+    :meth:`angle_at` gives the angle at any covered time (ns). The measured
+    angle, when given, is unwrapped against the integrated speed and
+    replaces it, so phases are against the key phasor
+    (``phase_reference`` 'tach'); otherwise against the integrated angle of
+    the first sample after a restart ('integrated').
+    """
+
+    def __init__(self, max_gap_s: float = 1.0, capacity: int = 256) -> None:
+        """Keep up to ``capacity`` samples; a gap longer than ``max_gap_s`` restarts."""
+        self.max_gap_ns = int(max_gap_s * NS)
+        self.t = np.zeros(capacity, np.int64)
+        self.omega = np.zeros(capacity)
+        self.angle = np.zeros(capacity)
+        self.size = 0
+        self.restarts = 0
+        self.phase_reference = 'integrated'
+        # The newest sample as Python scalars (meaningful while size > 0): numpy scalar
+        # indexing per append costs more.
+        self._last = (0, 0.0, 0.0)
+
+    def reset(self) -> None:
+        """Forget every sample (the next one starts a new angle reference)."""
+        self.size = 0
+        self.phase_reference = 'integrated'
+
+    @property
+    def start_ns(self) -> int | None:
+        """Time (ns) of the oldest kept sample, or None."""
+        return int(self.t[0]) if self.size else None
+
+    @property
+    def end_ns(self) -> int | None:
+        """Time (ns) of the newest sample, or None."""
+        return int(self.t[self.size - 1]) if self.size else None
+
+    def append(self, stamp_ns: int, omega: float, position: float | None = math.nan) -> bool:
+        """
+        Add one speed sample; return True if it restarted the angle (gap or first).
+
+        Samples not later than the last one are ignored (returns False).
+        """
+        restarted = False
+        last_t, last_omega, last_angle = self._last
+        if self.size and stamp_ns <= last_t:
+            return False
+        if self.size and stamp_ns - last_t > self.max_gap_ns:
+            self.reset()
+            self.restarts += 1
+        if self.size == self.t.size:
+            self.trim(int(self.t[self.size // 2]))
+        if position is None:
+            position = math.nan
+        measured = math.isfinite(position)
+        if not self.size:
+            restarted = True
+            angle = float(position) if measured else 0.0
+            self.phase_reference = 'tach' if measured else 'integrated'
+        else:
+            dt = (stamp_ns - last_t) / NS
+            angle = last_angle + 0.5 * (omega + last_omega) * dt
+            if measured:
+                if self.phase_reference != 'tach':
+                    # First angle reading: move the whole record onto the key phasor.
+                    shift = float(position) - angle
+                    self.angle[:self.size] += shift
+                    angle += shift
+                    self.phase_reference = 'tach'
+                angle = position + TWO_PI * round((angle - position) / TWO_PI)
+        i = self.size
+        self.t[i], self.omega[i], self.angle[i] = stamp_ns, omega, angle
+        # Read back: the stored (int64, float64) values are what angle_at uses.
+        self._last = (int(self.t[i]), float(self.omega[i]), float(self.angle[i]))
+        self.size += 1
+        return restarted
+
+    def trim(self, before_ns: int) -> None:
+        """Drop samples no longer needed for times >= ``before_ns`` (keeps one before it)."""
+        k = int(np.searchsorted(self.t[:self.size], before_ns, side='right')) - 1
+        if k > 0:
+            n = self.size - k
+            for a in (self.t, self.omega, self.angle):
+                a[:n] = a[k:self.size]
+            self.size = n
+
+    def angle_at(self, times_ns: np.ndarray) -> np.ndarray:
+        """
+        Return the shaft angle (rad) at ``times_ns`` (n,) int64.
+
+        Cubic Hermite between samples (angles, speeds as slopes); outside
+        the record the angle runs on at the first / last sample's speed (a
+        cubic extrapolated past its interval amplifies speed noise).
+        """
+        t, w, a = self.t[:self.size], self.omega[:self.size], self.angle[:self.size]
+        times_ns = np.asarray(times_ns)
+        if self.size < 2:
+            return a[0] + w[0] * (times_ns - t[0]) / NS
+        k = np.clip(self._interval(times_ns) - 1, 0, self.size - 2)
+        h = (t[k + 1] - t[k]) / NS
+        s = np.clip((times_ns - t[k]) / NS / h, 0.0, 1.0)
+        a0, a1, hw0, hw1 = a[k], a[k + 1], h * w[k], h * w[k + 1]
+        # Hermite basis collected in powers of s (Horner form).
+        theta = a0 + s * (hw0 + s * (3.0 * (a1 - a0) - 2.0 * hw0 - hw1 +
+                                     s * (2.0 * (a0 - a1) + hw0 + hw1)))
+        if np.any(times_ns > t[-1]) or np.any(times_ns < t[0]):
+            # Beyond the record: constant speed from the nearest end.
+            theta = theta + np.where(times_ns > t[-1], w[-1] * (times_ns - t[-1]) / NS, 0.0) + \
+                np.where(times_ns < t[0], w[0] * (times_ns - t[0]) / NS, 0.0)
+        return theta
+
+    def _interval(self, times_ns: np.ndarray) -> np.ndarray:
+        """
+        Return searchsorted(t, times_ns, side='right') (n,) over the kept samples.
+
+        Searched only among the samples around [min, max] of ``times_ns``: the
+        whole record (up to ``capacity`` samples) is mostly far older.
+        """
+        t = self.t[:self.size]
+        low, high = np.min(times_ns), np.max(times_ns)
+        if math.isfinite(low) and math.isfinite(high):
+            # Integer keys (a float key converts the whole int64 record), one sample of
+            # slack for float rounding, then checked as searchsorted compares.
+            first = max(int(np.searchsorted(t, math.floor(low), side='right')) - 2, 0)
+            last = min(int(np.searchsorted(t, math.floor(high), side='right')) + 1, t.size)
+            if (first == 0 or t[first - 1] <= low) and (last == t.size or t[last] > high):
+                return np.searchsorted(t[first:last], times_ns, side='right') + first
+        return np.searchsorted(t, times_ns, side='right')
+
+    def omega_at(self, times_ns: np.ndarray) -> np.ndarray:
+        """Return the shaft speed (rad/s) at ``times_ns``, linear between samples."""
+        return np.interp(times_ns, self.t[:self.size], self.omega[:self.size])
+
