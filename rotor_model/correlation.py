@@ -223,8 +223,6 @@ def plot_overlay(result, path):
 
     Paired peaks are marked on the magnitude curves.
     """
-    import matplotlib
-    matplotlib.use('Agg')
     from rotor_model.plots import plt, save_figure
     n = len(result.outputs)
     fig, axes = plt.subplots(2, n, figsize=(6.5 * n, 6.5), sharex='col', squeeze=False,

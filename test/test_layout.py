@@ -1,4 +1,4 @@
-"""The house: README's layout diagram names the folders of rotor_monitor/, no oversized module."""
+"""The house: README diagram names the folders, no oversized module, no global state set."""
 from pathlib import Path
 import re
 
@@ -32,3 +32,12 @@ def test_no_module_of_rotor_monitor_is_over_the_size_limit():
              for p in PACKAGE.rglob('*.py')}
     over = {path: n for path, n in sorted(sizes.items()) if n > MAX_LINES}
     assert not over, f'modules over {MAX_LINES} lines: {over}'
+
+
+def test_library_code_never_switches_the_matplotlib_backend():
+    """No module calls matplotlib.use: the CLIs set MPLBACKEND, a library user keeps theirs."""
+    calls = [f'{p.relative_to(ROOT)}:{n}' for top in ('rotor_model', 'rotor_monitor')
+             for p in sorted((ROOT / top).rglob('*.py'))
+             for n, line in enumerate(p.read_text().splitlines(), 1)
+             if re.search(r'\bmatplotlib\.use\(|\bplt\.switch_backend\(', line)]
+    assert not calls, f'backend switched at: {calls}'

@@ -79,8 +79,6 @@ def load_engine(path: str) -> Engine:
 
 def plot_torque(result, path, title):
     """Total torque per segment and per-order torque of the worst segment, PNG."""
-    import matplotlib
-    matplotlib.use('Agg')
     from rotor_model.plots import plt, save_figure, wrapped
     segments = result.segment_torque_nm()
     totals = {s: t.sum(axis=0) for s, t in segments.items()}

@@ -63,8 +63,6 @@ def model_for(config_path, specs):
 
 def plot_bode(freq_hz, responses, kind, path, title):
     """Magnitude (log) and phase against frequency of complex FRFs {label: (n,)}, PNG."""
-    import matplotlib
-    matplotlib.use('Agg')
     from rotor_model.plots import plt, save_figure, wrapped
     fig, (mag, pha) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
                                    gridspec_kw={'height_ratios': [3, 1]})

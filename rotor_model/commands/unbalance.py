@@ -91,8 +91,6 @@ def sensor_unbalances(cfg, name):
 
 def plot_runup(speeds_rpm, responses, peaks, op_rpm, path, title):
     """Bode (0-pk amplitude, phase) and polar plots of {sensor: (n,) complex}, PNG."""
-    import matplotlib
-    matplotlib.use('Agg')
     from rotor_model.plots import plt, save_figure, wrapped
     fig = plt.figure(figsize=(12, 6.5))
     amp_ax = fig.add_subplot(2, 2, 1)
