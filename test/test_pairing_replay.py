@@ -14,7 +14,7 @@ import json
 
 import pytest
 from rotor_model.cli import main as model_main
-from rotor_monitor.analysis.resonance import calibration_document
+from rotor_monitor.analysis.resonance_pairing import calibration_document
 from rotor_monitor.cli import main as monitor_main
 from rotor_monitor.offline.replay import replay, ReplaySettings
 from rotor_monitor.shipped import config_path

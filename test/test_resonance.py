@@ -8,13 +8,8 @@ from rotor_model.results import CriticalSpeed
 from rotor_model.studies import load_measured
 from rotor_monitor.analysis.order_store import OrderTrackStore, SpeedBins
 from rotor_monitor.analysis.order_tracking import OrderTracker
-from rotor_monitor.analysis.resonance import (
-    calibration_document,
-    compare,
-    half_power,
-    identify,
-    MeasuredResonance,
-)
+from rotor_monitor.analysis.resonance import half_power, identify, MeasuredResonance
+from rotor_monitor.analysis.resonance_pairing import calibration_document, compare
 from rotor_monitor.records import SpeedSample, VibrationBlock
 import yaml
 

@@ -1,5 +1,5 @@
 """
-Measured resonances from order tracks, paired with the predicted critical speeds (no ROS).
+Measured resonances from order tracks (no ROS).
 
 A resonance is a peak of an order track (amplitude against speed) during a
 run-up or a coast-down. The track is turned into displacement (acceleration
@@ -13,26 +13,24 @@ to half power (a neighbouring mode or the end of the run) AF = N_c / (2 |N_side
 order * N_c / 60.
 
 Peaks seen on several sensors are merged (the clearest one kept) and the
-run-up and coast-down passes combined. :func:`compare` pairs them with the
-predicted critical speeds through the shared :func:`rotor_model.pairing.pair`
-(one resonance per critical, the same order, within the tolerance: the
-smaller of ``search_pct`` and the critical's own API 684 separation margin)
-and gives the model error, the predicted and measured AF and the API 684
-separation margins of the measured criticals; every other resonance is
-listed with its nearest prediction. :func:`prediction_covering` extends the
-prediction to the speeds a run reached.
+run-up and coast-down passes combined (:func:`identify`). The pairing with
+the predicted critical speeds is :mod:`rotor_monitor.analysis.resonance_pairing`.
 """
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 import math
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from rotor_model import api684
-from rotor_model.pairing import DEFAULT_TOLERANCE_PCT, pair
+from rotor_model.pairing import DEFAULT_TOLERANCE_PCT
 from rotor_model.results import CriticalSpeed
-from rotor_monitor.analysis.order_store import displacement_amplitude
+from rotor_monitor.analysis.order_store import displacement_amplitude, OrderTrackStore
+from rotor_monitor.analysis.order_tracking import DIRECTIONS
 from scipy.signal import find_peaks
 
-PASSES = ('run-up', 'coast-down')
+PASSES = DIRECTIONS[:2]  # run-up and coast-down: the passes through the criticals
 
 
 @dataclass(frozen=True)
@@ -114,40 +112,41 @@ class MeasuredResonance:
     channel: str
     method: str
     phase_change_deg: float = math.nan
-    passes: dict = field(default_factory=dict)
-    channels: list = field(default_factory=list)
-    nearest: object = None
+    passes: dict[str, HalfPower] = field(default_factory=dict)
+    channels: list[str] = field(default_factory=list)
+    nearest: CriticalSpeed | None = None
     nearest_error_pct: float = math.nan
     unmatched_reason: str = ''
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, Any]:
         """Return the JSON record of summary.json."""
-        near = {}
+        near: dict[str, Any] = {}
         if self.unmatched_reason:
             n = self.nearest
             near = {'unmatched_reason': self.unmatched_reason,
                     'nearest_predicted': None if n is None else {
                         'order': n.order, 'mode_index': n.mode_index, 'rpm': n.rpm,
                         'family': n.family, 'whirl': n.whirl,
-                        'error_pct': _finite(self.nearest_error_pct)}}
+                        'error_pct': json_float(self.nearest_error_pct)}}
         return near | {
             'order': self.order, 'rpm': self.rpm, 'frequency_hz': self.frequency_hz,
-            'amplification_factor': _finite(self.amplification_factor),
+            'amplification_factor': json_float(self.amplification_factor),
             'displacement_um': self.displacement_m * 1e6, 'channel': self.channel,
-            'method': self.method, 'phase_change_deg': _finite(self.phase_change_deg),
+            'method': self.method, 'phase_change_deg': json_float(self.phase_change_deg),
             'channels': list(self.channels),
-            'passes': {d: {'rpm': p.rpm, 'low_rpm': _finite(p.low_rpm),
-                           'high_rpm': _finite(p.high_rpm), 'af': _finite(p.af),
+            'passes': {d: {'rpm': p.rpm, 'low_rpm': json_float(p.low_rpm),
+                           'high_rpm': json_float(p.high_rpm), 'af': json_float(p.af),
                            'method': p.method} for d, p in self.passes.items()},
         }
 
 
-def _finite(value):
-    """Return ``value`` or None when it is NaN/inf (JSON has no NaN)."""
+def json_float(value: float | None) -> float | None:
+    """Return ``value`` as a float, or None when it is None, NaN or inf (JSON has no NaN)."""
     return float(value) if value is not None and math.isfinite(value) else None
 
 
-def _crossing(rpm, amplitude, peak, level, step):
+def _crossing(rpm: np.ndarray, amplitude: np.ndarray, peak: int, level: float,
+              step: int) -> tuple[float, float]:
     """
     Walk from ``peak`` by ``step`` until the track falls below ``level``.
 
@@ -169,7 +168,7 @@ def _crossing(rpm, amplitude, peak, level, step):
     return math.nan, rpm[i]
 
 
-def half_power(rpm, amplitude, peak):
+def half_power(rpm: np.ndarray, amplitude: np.ndarray, peak: int) -> HalfPower:
     """
     Return the HalfPower of the peak at index ``peak`` of a track.
 
@@ -198,7 +197,7 @@ def half_power(rpm, amplitude, peak):
     return HalfPower(n_c, a_max, low, high, math.nan, 'unresolved')
 
 
-def smooth(values, points):
+def smooth(values: np.ndarray, points: int) -> np.ndarray:
     """Return the centred moving average (k,) of ``values`` over ``points`` (odd) samples."""
     points = max(1, int(points) | 1)
     if points == 1 or values.size < points:
@@ -207,7 +206,9 @@ def smooth(values, points):
     return np.convolve(padded, np.full(points, 1.0 / points), mode='valid')
 
 
-def track_peaks(rpm, displacement, config=ResonanceConfig(), vector=None):
+def track_peaks(rpm: ArrayLike, displacement: ArrayLike,
+                config: ResonanceConfig = ResonanceConfig(),
+                vector: np.ndarray | None = None) -> list[HalfPower]:
     """
     Return the HalfPower of every resonance peak of one track.
 
@@ -252,7 +253,7 @@ def track_peaks(rpm, displacement, config=ResonanceConfig(), vector=None):
     return found
 
 
-def _phase_change(rpm, vector, hp):
+def _phase_change(rpm: np.ndarray, vector: np.ndarray, hp: HalfPower) -> float:
     """Phase swing (deg) of the complex track ``vector`` between the half-power speeds."""
     low = hp.low_rpm if math.isfinite(hp.low_rpm) else 2 * hp.rpm - hp.high_rpm
     high = hp.high_rpm if math.isfinite(hp.high_rpm) else 2 * hp.rpm - hp.low_rpm
@@ -263,15 +264,17 @@ def _phase_change(rpm, vector, hp):
     return float(np.degrees(abs(phase[-1] - phase[0])))
 
 
-def identify(store, config=ResonanceConfig(), orders=None, channels=None):
+def identify(store: OrderTrackStore, config: ResonanceConfig = ResonanceConfig(),
+             orders: Iterable[float] | None = None,
+             channels: Iterable[str] | None = None) -> list[MeasuredResonance]:
     """
     Return the MeasuredResonance list (sorted by rpm) of an OrderTrackStore.
 
     Every order and channel of the store (or the given ``orders`` /
     ``channels``) is searched in the run-up and in the coast-down passes.
     """
-    orders = store.orders if orders is None else orders
-    channels = store.channels if channels is None else channels
+    orders = [float(o) for o in (store.orders if orders is None else orders)]
+    channels = tuple(store.channels if channels is None else channels)
     candidates = []
     for order in orders:
         for direction in PASSES:
@@ -285,32 +288,51 @@ def identify(store, config=ResonanceConfig(), orders=None, channels=None):
                     phase = _phase_change(rpm, vector, hp) \
                         if store.phase_references == {'tach'} else math.nan
                     acceleration = float(np.interp(hp.rpm, rpm, amplitude))
-                    candidates.append((float(order), direction, channel, hp, hp.amplitude / floor,
-                                       phase, acceleration))
+                    candidates.append(_Peak(order, direction, channel, hp, hp.amplitude / floor,
+                                            phase, acceleration))
     kept = [c for c in candidates if not _is_leakage(c, candidates, config)]
     found = []
     for order in orders:
-        found.extend(_merge(float(order), [c[1:6] for c in kept if c[0] == float(order)],
-                            config.merge_pct))
+        found.extend(_merge(order, [c for c in kept if c.order == order], config.merge_pct))
     found.sort(key=lambda r: r.rpm)
     return found
 
 
-def _is_leakage(candidate, candidates, config):
+@dataclass(frozen=True)
+class _Peak:
+    """
+    One peak of one pass and sensor before merging.
+
+    ``snr`` its displacement over the track's median (ratio), ``phase`` the
+    phase swing (deg, NaN without a tach), ``acceleration`` the track's
+    acceleration (m/s^2 peak) at the peak speed.
+    """
+
+    order: float
+    direction: str
+    channel: str
+    hp: HalfPower
+    snr: float
+    phase: float
+    acceleration: float
+
+
+def _is_leakage(peak: _Peak, peaks: list[_Peak], config: ResonanceConfig) -> bool:
     """Return True when a much stronger peak of another order sits at the same speed."""
-    order, direction, channel, hp = candidate[:4]
-    for other in candidates:
-        if other[0] == order or other[1] != direction or other[2] != channel:
+    for other in peaks:
+        if other.order == peak.order or other.direction != peak.direction or \
+                other.channel != peak.channel:
             continue
-        if abs(other[3].rpm / hp.rpm - 1.0) * 100.0 <= config.merge_pct and \
-                20.0 * math.log10(other[6] / max(candidate[6], 1e-300)) >= config.leakage_db:
+        if abs(other.hp.rpm / peak.hp.rpm - 1.0) * 100.0 <= config.merge_pct and \
+                20.0 * math.log10(other.acceleration / max(peak.acceleration, 1e-300)) >= \
+                config.leakage_db:
             return True
     return False
 
 
-def _merge(order, candidates, merge_pct):
+def _merge(order: float, peaks: list[_Peak], merge_pct: float) -> list[MeasuredResonance]:
     """
-    Group one order's peaks (direction, channel, HalfPower, snr, phase) into resonances.
+    Group one order's peaks into resonances.
 
     Resolved (half-power) peaks lead, clearest first. A peak joins a group
     within ``merge_pct`` of its lead, and a one-sided peak also anywhere
@@ -318,259 +340,34 @@ def _merge(order, candidates, merge_pct):
     fall to half power on one side, so its peak is the lead's resonance
     pulled by a neighbouring mode, not a mode of its own.
     """
-    candidates = sorted(candidates, key=lambda c: (c[2].method != 'half-power', -c[3]))
-    groups = []
-    for cand in candidates:
+    peaks = sorted(peaks, key=lambda c: (c.hp.method != 'half-power', -c.snr))
+    groups: list[list[_Peak]] = []
+    for cand in peaks:
         for group in groups:
-            lead = group[0][2]
-            shoulder = cand[2].method == 'one-sided' and lead.method == 'half-power' and \
-                lead.low_rpm <= cand[2].rpm <= lead.high_rpm
-            if abs(cand[2].rpm / lead.rpm - 1.0) * 100.0 <= merge_pct or shoulder:
+            lead = group[0].hp
+            shoulder = cand.hp.method == 'one-sided' and lead.method == 'half-power' and \
+                lead.low_rpm <= cand.hp.rpm <= lead.high_rpm
+            if abs(cand.hp.rpm / lead.rpm - 1.0) * 100.0 <= merge_pct or shoulder:
                 group.append(cand)
                 break
         else:
             groups.append([cand])
     out = []
     for group in groups:
-        best = {}
-        for direction, channel, hp, snr, phase in group:
-            best.setdefault(direction, (channel, hp, snr, phase))
-        passes = {d: v[1] for d, v in best.items()}
+        passes: dict[str, HalfPower] = {}
+        for cand in group:
+            passes.setdefault(cand.direction, cand.hp)  # the clearest peak of each pass
         rpm = float(np.mean([hp.rpm for hp in passes.values()]))
         afs = [hp.af for hp in passes.values() if math.isfinite(hp.af)]
         methods = {hp.method for hp in passes.values()}
-        channel, hp, _, phase = group[0][1], group[0][2], group[0][3], group[0][4]
+        best = group[0]
         out.append(MeasuredResonance(
             order=order, rpm=rpm, frequency_hz=order * rpm / 60.0,
             amplification_factor=float(np.mean(afs)) if afs else math.nan,
-            displacement_m=hp.amplitude, channel=channel,
+            displacement_m=best.hp.amplitude, channel=best.channel,
             method='half-power' if methods == {'half-power'} else 'one-sided',
-            phase_change_deg=phase, passes=passes,
-            channels=sorted({c[1] for c in group})))
+            phase_change_deg=best.phase, passes=passes,
+            channels=sorted({c.channel for c in group})))
     return out
 
 
-@dataclass
-class CriticalSpeedComparison:
-    """
-    One predicted critical speed against its measured resonance.
-
-    ``status`` 'matched', 'not reached' (outside the measured speed range)
-    or 'not observed'; ``error_pct`` model error 100 (predicted - measured)
-    / measured; margins (API 684) of the measured critical against the
-    operating range, the required one from the measured AF;
-    ``time_within_margin_s`` how long the run stayed inside that margin.
-    """
-
-    predicted: CriticalSpeed
-    measured: MeasuredResonance | None
-    status: str
-    error_pct: float = math.nan
-    required_margin_pct: float = math.nan
-    actual_margin_pct: float = math.nan
-    time_within_margin_s: float = math.nan
-
-    @property
-    def margin_ok(self):
-        """Return True when the measured critical keeps its API 684 separation margin."""
-        return bool(self.actual_margin_pct >= self.required_margin_pct) \
-            if math.isfinite(self.actual_margin_pct) else None
-
-    def as_dict(self):
-        """Return the JSON record of summary.json."""
-        p, m = self.predicted, self.measured
-        return {
-            'status': self.status, 'order': p.order, 'mode_index': p.mode_index,
-            'family': p.family, 'whirl': p.whirl,
-            'predicted_rpm': p.rpm, 'predicted_frequency_hz': p.frequency_hz,
-            'predicted_af': _finite(p.amplification_factor),
-            'measured_rpm': m.rpm if m else None,
-            'measured_frequency_hz': m.frequency_hz if m else None,
-            'measured_af': _finite(m.amplification_factor) if m else None,
-            'error_pct': _finite(self.error_pct),
-            'required_margin_pct': _finite(self.required_margin_pct),
-            'actual_margin_pct': _finite(self.actual_margin_pct),
-            'margin_ok': self.margin_ok,
-            'time_within_margin_s': _finite(self.time_within_margin_s),
-        }
-
-
-def search_tolerance_pct(critical_speeds: list, search_pct: float) -> np.ndarray:
-    """
-    Return the pairing tolerance (%) of each predicted critical speed, (n,).
-
-    ``search_pct`` capped by the critical's own API 684 required separation
-    margin (a resonance farther away than that margin is not that critical:
-    the margin is what the model is trusted to). A critically damped mode
-    (no margin required) keeps ``search_pct``.
-    """
-    margins = np.array([c.required_margin_pct for c in critical_speeds], dtype=float)
-    capped = np.where(np.isfinite(margins) & (margins > 0), margins, search_pct)
-    return np.minimum(capped, search_pct)
-
-
-def compare(measured: list, critical_speeds: list, operating_range_rpm: tuple,
-            measured_range_rpm: tuple, config: ResonanceConfig = ResonanceConfig(),
-            time_at_speed=None) -> tuple:
-    """
-    Pair measured resonances with predicted critical speeds of the same order.
-
-    ``measured`` MeasuredResonance list; ``critical_speeds`` list of
-    rotor_model.results.CriticalSpeed; ``operating_range_rpm`` (min, max);
-    ``measured_range_rpm`` (low, high) speeds the run covered;
-    ``time_at_speed`` optional callable(low_rpm, high_rpm) -> seconds the run
-    spent in that band. Returns (CriticalSpeedComparison list in predicted
-    order, unpaired MeasuredResonance list, each with its nearest prediction
-    of the same order and the reason it is unpaired). A resonance that no
-    critical of its order explains, at the speed of another order's paired
-    resonance (within ``merge_pct``), is that one's leakage: its
-    ``unmatched_reason`` says so and it is not returned as unpaired.
-    """
-    op_min, op_max = operating_range_rpm
-    pairing = pair([m.rpm for m in measured], [c.rpm for c in critical_speeds],
-                   search_tolerance_pct(critical_speeds, config.search_pct),
-                   measured_group=[float(m.order) for m in measured],
-                   predicted_group=[float(c.order) for c in critical_speeds])
-    pairs = {p.predicted: p.measured for p in pairing.pairs}
-    leakage = set()
-    for lost in pairing.unmatched:
-        m = measured[lost.measured]
-        m.nearest = None if lost.nearest is None else critical_speeds[lost.nearest]
-        m.nearest_error_pct, m.unmatched_reason = lost.error_pct, lost.reason
-        source = _leakage_source(m, [measured[j] for j in pairs.values()], config.merge_pct)
-        if source is not None and 'pairs better' not in lost.reason:
-            leakage.add(lost.measured)
-            m.unmatched_reason = (f'leakage of the {source.order:g}x resonance at '
-                                  f'{source.rpm:.0f} rpm ({lost.reason})')
-    rows = []
-    low, high = measured_range_rpm
-    for i, crit in enumerate(critical_speeds):
-        if i not in pairs:
-            reached = low <= crit.rpm <= high
-            rows.append(CriticalSpeedComparison(crit, None,
-                                                'not observed' if reached else 'not reached'))
-            continue
-        m = measured[pairs[i]]
-        af = m.amplification_factor if math.isfinite(m.amplification_factor) \
-            else crit.amplification_factor
-        required = api684.required_margin_pct(af, m.rpm, op_min, op_max)
-        dwell = math.nan
-        if time_at_speed is not None:
-            dwell = time_at_speed(m.rpm * (1 - required / 100.0), m.rpm * (1 + required / 100.0))
-        rows.append(CriticalSpeedComparison(
-            crit, m, 'matched', 100.0 * (crit.rpm - m.rpm) / m.rpm, required,
-            api684.actual_margin_pct(m.rpm, op_min, op_max), dwell))
-    used = set(pairs.values()) | leakage
-    return rows, [m for j, m in enumerate(measured) if j not in used]
-
-
-def _leakage_source(resonance: MeasuredResonance, paired: list, merge_pct: float):
-    """
-    Return the paired resonance of another order at the same speed, or None.
-
-    A resonance no critical of its own order explains, at the speed where
-    another order's resonance is paired with its critical, is that
-    resonance's response leaking into this order's track.
-    """
-    for other in paired:
-        if other.order != resonance.order and \
-                abs(other.rpm / resonance.rpm - 1.0) * 100.0 <= merge_pct:
-            return other
-    return None
-
-
-def calibration_document(measured: list, comparisons=(), rig: str = '',
-                         source: str = '') -> dict:
-    """
-    Return the measured-frequencies document ``rotor-model calibrate --measured`` reads.
-
-    ``{speed_rpm, measured: [{frequency_hz, model_hz, mode_index, family?,
-    orders, rpm, amplification_factor}], unmatched: [...]}``. Only resonances
-    :func:`compare` paired with a predicted critical (``comparisons``,
-    CriticalSpeedComparison list) are fitted, one entry per predicted mode:
-    the same mode crossed by several orders is averaged, ``model_hz`` the
-    mean predicted natural frequency at those crossings (calibrate pairs each
-    entry with that mode, not with whatever mode is nearest), ``family`` the
-    mode's (omitted for rigid). ``unmatched`` lists the other resonances
-    (``measured``, MeasuredResonance list) with their nearest prediction; the
-    calibration never reads them. ``speed_rpm`` the median paired critical
-    speed (the calibration solves the model there).
-    """
-    by_mode = {}
-    for c in comparisons:
-        if c.measured is not None:
-            by_mode.setdefault(c.predicted.mode_index, []).append(c)
-    entries = []
-    for index, rows in by_mode.items():
-        found = [c.measured for c in rows]
-        afs = [m.amplification_factor for m in found if math.isfinite(m.amplification_factor)]
-        entry = {'frequency_hz': float(np.mean([m.frequency_hz for m in found])),
-                 'model_hz': float(np.mean([c.predicted.frequency_hz for c in rows])),
-                 'mode_index': int(index),
-                 'orders': [float(m.order) for m in found],
-                 'rpm': [float(m.rpm) for m in found],
-                 'amplification_factor': float(np.mean(afs)) if afs else None}
-        if rows[0].predicted.family != 'rigid':
-            entry['family'] = rows[0].predicted.family
-        entries.append(entry)
-    entries.sort(key=lambda e: e['frequency_hz'])
-    paired = {id(c.measured) for c in comparisons if c.measured is not None}
-    unmatched = []
-    for m in measured:
-        if id(m) in paired:
-            continue
-        near = m.nearest
-        unmatched.append({'frequency_hz': float(m.frequency_hz), 'order': float(m.order),
-                          'rpm': float(m.rpm), 'reason': m.unmatched_reason or 'not paired',
-                          'nearest_mode_index': None if near is None else int(near.mode_index),
-                          'nearest_rpm': None if near is None else float(near.rpm)})
-    rpms = [rpm for e in entries for rpm in e['rpm']]
-    doc = {'speed_rpm': float(np.median(rpms)) if rpms else 0.0, 'measured': entries}
-    if unmatched:
-        doc['unmatched'] = unmatched
-    if rig:
-        doc['rig'] = rig
-    if source:
-        doc['source'] = source
-    return doc
-
-
-def prediction_covering(prediction, rig, speed_range_rpm: tuple, n_modes: int):
-    """
-    Return a Prediction whose Campbell grid covers the speeds a run reached.
-
-    ``prediction`` the Prediction the run was monitored with; ``rig`` its
-    RigConfig; ``speed_range_rpm`` (low, high) reference-shaft rpm the run
-    covered; ``n_modes`` tracked modes at the least. A resonance above the
-    grid, or above the highest tracked mode, has no predicted critical to
-    pair with: when the run went above the grid, or its highest order at
-    its top speed above the tracked modes, the Campbell diagram is solved
-    again from 0 to 10 % above the larger of the run's top speed and the
-    grid's, with no coarser a speed step and as many modes as reach 10 %
-    above the highest order's frequency at the run's top speed; otherwise
-    ``prediction`` itself is returned. The
-    new one passes the model/* message codecs like the live one.
-    """
-    from rotor_model.assembly import build_model
-    from rotor_model.modal import modes
-    from rotor_monitor.analysis.prediction import as_received, compute_prediction, RPM_PER_RAD_S
-    camp = prediction.campbell
-    grid = np.asarray(camp.speeds_rpm, dtype=float)
-    top, high = float(np.max(grid)), float(speed_range_rpm[1])
-    need_hz = 1.1 * max(camp.orders, default=1.0) * high / 60.0
-    tracked_hz = max((float(np.min(m.frequency_hz)) for m in camp.modes), default=0.0)
-    if not high > top and tracked_hz >= need_hz:
-        return prediction
-    new_top = 1.1 * max(high, top)
-    model = build_model(rig)
-    count = max(int(n_modes), len(camp.modes))
-    while True:
-        found = modes(model, speed=high / RPM_PER_RAD_S, count=min(count, model.ndof))
-        if found[-1].frequency_hz >= need_hz or count >= model.ndof:
-            break
-        count *= 2
-    count = max(int(n_modes), 1 + sum(m.frequency_hz < need_hz for m in found))
-    step = top / max(grid.size - 1, 1)
-    extended = compute_prediction(rig, (0.0, new_top), n_modes=count,
-                                  n_speeds=int(math.ceil(new_top / step)) + 1)
-    return as_received(extended)

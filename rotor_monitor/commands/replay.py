@@ -109,7 +109,7 @@ def register(subparsers):
 
 def run(args):
     """Replay, write the report; return the exit status (0, or 2 for bad input)."""
-    from rotor_monitor.analysis.resonance import calibration_document
+    from rotor_monitor.analysis.resonance_pairing import calibration_document
     from rotor_monitor.offline.report import write_report
     outdir = Path(args.report)
     if outdir.exists() and not outdir.is_dir():

@@ -53,12 +53,8 @@ from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig
 from rotor_monitor.analysis.order_store import OrderSpectrumStore, OrderTrackStore, SpeedBins
 from rotor_monitor.analysis.order_tracking import OrderTracker, OrderTrackingConfig
 from rotor_monitor.analysis.prediction import as_received, compute_prediction, RPM_PER_RAD_S
-from rotor_monitor.analysis.resonance import (
-    compare,
-    identify,
-    prediction_covering,
-    ResonanceConfig,
-)
+from rotor_monitor.analysis.resonance import identify, ResonanceConfig
+from rotor_monitor.analysis.resonance_pairing import compare, prediction_covering
 from rotor_monitor.ingest import sources
 from rotor_monitor.ingest.block_assembler import BlockAssembler
 from rotor_monitor.ingest.can_codec import ChannelMap, RigCodec

@@ -51,9 +51,9 @@ from rotor_model.results import CriticalSpeed  # noqa: E402
 from rotor_monitor.alarms import ISO_20816_ZONES_MM_S  # noqa: E402
 from rotor_monitor.analysis.order_store import displacement_amplitude  # noqa: E402
 from rotor_monitor.analysis.order_tracking import DIRECTIONS  # noqa: E402
-from rotor_monitor.analysis.resonance import (  # noqa: E402
+from rotor_monitor.analysis.resonance import ResonanceConfig  # noqa: E402
+from rotor_monitor.analysis.resonance_pairing import (  # noqa: E402
     CriticalSpeedComparison,
-    ResonanceConfig,
     search_tolerance_pct,
 )
 from rotor_monitor.records import ERROR, LEVEL_NAMES, WARN  # noqa: E402
