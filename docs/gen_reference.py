@@ -438,7 +438,9 @@ def topic_reference() -> str:
     for msg in sorted(ROOT.glob('*_msgs/msg/*.msg')):
         out += [f'### `{msg.parent.parent.name}/msg/{msg.stem}`', '', '```text',
                 msg.read_text().rstrip(), '```', '']
-    columns = _tuple_constants(messages_path)
+    # The wire tables' columns and keys (not CODEC_MODULES, a tuple of module names).
+    columns = {k: v for k, v in _tuple_constants(messages_path).items()
+               if k.endswith(('_COLUMNS', '_KEYS'))}
     if columns:
         out += ['| table constant | columns / keys |', '|---|---|']
         out += [f'| `{k}` | {", ".join(f"`{c}`" for c in v)} |' for k, v in columns.items()]

@@ -17,7 +17,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 from rotor_model.results import FAMILIES, InstabilityOnset, WHIRLS
 from rotor_monitor.ingest.sources import BagSource, JOINT_STATE, POINT_CLOUD
-from rotor_monitor.records import ModesAtSpeed, VibrationBlock
+from rotor_monitor.records import ModesAtSpeed, SpeedSample, VibrationBlock
 from rotor_monitor.ros import messages
 from rotor_monitor.ros.bag_writer import BagRecorder, to_rosbags
 
@@ -162,7 +162,7 @@ def records():
     out = []
     for k in range(8):
         stamp = 10**9 + k * 125_000_000
-        out.append(messages.SpeedSample(stamp, ('engine',), np.array([100.0 + k])))
+        out.append(SpeedSample(stamp, ('engine',), np.array([100.0 + k])))
         out.append(VibrationBlock(stamp, 1024.0, ('de_y', 'de_z'),
                                   rng.standard_normal((128, 2)).astype(np.float32), 'rig'))
     return out

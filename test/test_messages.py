@@ -6,7 +6,16 @@ from rclpy.serialization import serialize_message
 from rosbags.serde import SerdeError
 from rosbags.typesys import get_typestore, Stores
 from rotor_model.results import CampbellResult, CriticalSpeed, TrackedMode
-from rotor_monitor.records import AlarmStatus, ERROR, ModesAtSpeed, OverallLevel, WARN
+from rotor_monitor.records import (
+    AlarmStatus,
+    ERROR,
+    ModesAtSpeed,
+    OverallLevel,
+    Prediction,
+    SpeedSample,
+    VibrationBlock,
+    WARN,
+)
 from rotor_monitor.ros import messages as m
 from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Float64MultiArray
@@ -39,7 +48,7 @@ def sample_prediction():
     cs = [CriticalSpeed(1171.875, 1.0, 0, 18.83, 'lateral', 'backward', 0.02, 25.0, 16.0, 33.0),
           CriticalSpeed(2730.0, 1.0, 1, 45.5, 'torsional', 'none', 0.05, 10.0, 5.0, 9.0)]
     camp = CampbellResult(speeds, modes, [1.0, 2.0, 0.5], cs, (1500.0, 2500.0))
-    return m.Prediction(cs, camp, rig='xhd')
+    return Prediction(cs, camp, rig='xhd')
 
 
 @pytest.mark.parametrize('through_bag', [False, True])
@@ -47,8 +56,8 @@ def test_vibration_round_trip(through_bag):
     """Samples, channel names, stamp, frame and rate survive; the buffer is not copied per item."""
     rng = np.random.default_rng(1)
     samples = rng.standard_normal((2048, 3)).astype(np.float32)
-    block = m.VibrationBlock(1_700_000_000_123_456_789, 25600.0, ('de_y', 'de_z', 'nde_y'),
-                             samples, 'rig')
+    block = VibrationBlock(1_700_000_000_123_456_789, 25600.0, ('de_y', 'de_z', 'nde_y'),
+                           samples, 'rig')
     msg = m.encode_vibration(block)
     assert msg.point_step == 12 and msg.width == 2048 and msg.row_step == 12 * 2048
     if through_bag:
@@ -65,7 +74,7 @@ def test_vibration_round_trip(through_bag):
 
 def test_vibration_malformed_names_topic_and_field():
     """Malformed blocks raise MessageFormatError naming the topic and the field."""
-    block = m.VibrationBlock(0, 1000.0, ('a', 'b'), np.zeros((10, 2), np.float32))
+    block = VibrationBlock(0, 1000.0, ('a', 'b'), np.zeros((10, 2), np.float32))
     msg = m.encode_vibration(block)
     msg.header.frame_id = 'rig'
     with pytest.raises(m.MessageFormatError, match=r'cell3/vibration: header.frame_id'):
@@ -83,16 +92,16 @@ def test_vibration_malformed_names_topic_and_field():
     with pytest.raises(m.MessageFormatError, match=r"fields\[1\] \('b'\) datatype=8"):
         m.decode_vibration(msg)
     with pytest.raises(m.MessageFormatError, match='does not match 3 channels'):
-        m.encode_vibration(m.VibrationBlock(0, 1.0, ('a', 'b', 'c'), np.zeros((4, 2))))
+        m.encode_vibration(VibrationBlock(0, 1.0, ('a', 'b', 'c'), np.zeros((4, 2))))
     assert isinstance(PointCloud2(), type(msg))
 
 
 @pytest.mark.parametrize('through_bag', [False, True])
 def test_speed_round_trip(through_bag):
     """Velocity in rad/s and optional shaft angle survive; empty position reads as None."""
-    sample = m.SpeedSample(5_000_000_001, ('engine', 'dyno'), np.array([150.0, 75.5]),
-                           np.array([1.25, np.nan]))
-    plain = m.SpeedSample(7, ('engine',), np.array([10.0]))
+    sample = SpeedSample(5_000_000_001, ('engine', 'dyno'), np.array([150.0, 75.5]),
+                         np.array([1.25, np.nan]))
+    plain = SpeedSample(7, ('engine',), np.array([10.0]))
     msgs = [m.encode_speed(sample), m.encode_speed(plain)]
     if through_bag:
         msgs = [via_rosbags(x, 'sensor_msgs/msg/JointState') for x in msgs]

@@ -23,7 +23,9 @@ OFFLINE_MODULES = (
     'rotor_monitor.analysis.comparator', 'rotor_monitor.analysis.prediction',
     'rotor_monitor.analysis.resonance', 'rotor_monitor.offline.replay',
     'rotor_monitor.commands.replay', 'rotor_monitor.offline.report', 'rotor_monitor.sim.simulator',
-    'rotor_monitor.ros.messages', 'rotor_monitor.views.rerun_view',
+    'rotor_monitor.ros.messages', 'rotor_monitor.ros.encoding',
+    'rotor_monitor.ros.prediction_encoding', 'rotor_monitor.ros.msg_definitions',
+    'rotor_monitor.views.rerun_view',
 )
 
 BLOCKER = textwrap.dedent("""
