@@ -195,17 +195,15 @@ class Comparator:
         out = ComparatorOutput()
         ref = self.config.reference_shaft
         if ref and ref not in sample.names or not sample.names:
-            self.health.stream['malformed'] += 1
+            self.health.stream_problem('malformed')
             out.rejected = 'malformed'
             return self._finish(out)
         out.rejected = self.stamps.check(TOPIC_SPEED, sample.stamp_ns)
         if out.rejected:
             return self._finish(out)
         index = sample.names.index(ref) if ref else 0
-        before = dict(self.health.speed)
-        if not self.health.check_speed(sample, index):
-            out.rejected = next((k for k, n in self.health.speed.items()
-                                 if n != before[k] and k != 'samples'), 'malformed')
+        out.rejected = self.health.check_speed(sample, index)
+        if out.rejected:
             return self._finish(out)
         omega = float(sample.velocity_rad_s[index])
         rpm = omega * RPM_PER_RAD_S

@@ -1,0 +1,68 @@
+"""Robust speed rate (rpm/s) from the tach speed samples, for the critical-speed dwell logic."""
+import math
+
+import numpy as np
+from rotor_monitor.alarms.common import NS
+
+
+class SpeedRate:
+    """
+    Robust rate of change of the speed (rpm/s) over the last ``window_s``.
+
+    The rate is the median of the slopes between speed samples half the
+    kept samples apart (a Theil-Sen style estimate over about 0.5 s of a
+    1 s window): tach quantisation noise and a single bad sample do not move
+    it (a speed sampled slower than once per window uses its last two
+    samples). It is re-estimated when a sample comes ``update_s`` or more of
+    message time after the last estimate (so the value depends on the
+    samples only, never on who reads it). NaN before two samples.
+    """
+
+    def __init__(self, window_s: float = 1.0, update_s: float = 0.1,
+                 capacity: int = 4096) -> None:
+        """Keep the samples of the last ``window_s`` (at most ``capacity``)."""
+        self.window_ns = int(window_s * NS)
+        self.update_ns = int(update_s * NS)
+        self._t = np.zeros(capacity, np.int64)
+        self._rpm = np.zeros(capacity)
+        self._size = 0
+        self._rate = math.nan
+        self._estimated_ns: int | None = None
+
+    def reset(self) -> None:
+        """Forget every sample (after stale speed)."""
+        self._size = 0
+        self._rate = math.nan
+        self._estimated_ns = None
+
+    def append(self, stamp_ns: int, rpm: float) -> None:
+        """Add one speed sample (stamps increasing); re-estimate the rate when due."""
+        if self._size == self._t.size:
+            keep = min(self._size // 2, self._size - int(np.searchsorted(
+                self._t[:self._size], stamp_ns - self.window_ns)))
+            self._t[:keep] = self._t[self._size - keep:self._size]
+            self._rpm[:keep] = self._rpm[self._size - keep:self._size]
+            self._size = keep
+        self._t[self._size] = stamp_ns
+        self._rpm[self._size] = rpm
+        self._size += 1
+        if self._estimated_ns is not None and stamp_ns - self._estimated_ns < self.update_ns:
+            return
+        first = int(np.searchsorted(self._t[:self._size], stamp_ns - self.window_ns))
+        # A speed slower than one sample per window: the last two samples.
+        first = max(min(first, self._size - 2), 0)
+        t, rpm_kept = self._t[first:self._size], self._rpm[first:self._size]
+        half = t.size // 2
+        if half:
+            slopes = (rpm_kept[half:] - rpm_kept[:t.size - half]) / (t[half:] - t[:t.size - half])
+            # np.sort beats np.median's overhead on these ~50 values.
+            slopes.sort()
+            mid = slopes.size // 2
+            median = slopes[mid] if slopes.size % 2 else 0.5 * (slopes[mid - 1] + slopes[mid])
+            self._rate = float(median) * NS
+            self._estimated_ns = stamp_ns
+
+    @property
+    def rpm_s(self) -> float:
+        """Speed rate (rpm/s) estimated at the latest due sample; NaN before two samples."""
+        return self._rate
