@@ -10,7 +10,7 @@ from catalog_fixtures import *  # noqa: F401,F403 - the shared pytest fixtures
 from catalog_fixtures import CONFIG, wait_for
 import pytest
 from rotor_model.errors import RotorModelError
-from rotor_monitor.campaign import catalog
+from rotor_monitor.campaign import catalog, catalog_schema
 from rotor_monitor.campaign.migrations import INI
 from sqlalchemy.exc import IntegrityError
 
@@ -53,7 +53,7 @@ def test_migrations_create_and_upgrade_cleanly(catalog_target):
     with catalog.open_catalog(catalog_target) as cat:
         with cat.engine.connect() as connection:
             assert compare_metadata(MigrationContext.configure(connection),
-                                    catalog.metadata) == []
+                                    catalog_schema.metadata) == []
         assert cat.counts()['runs'] == 1
 
 
@@ -80,13 +80,13 @@ def test_run_written_whole_and_replaced(catalog_target, summary_doc):
         assert run['start_ns'] == doc['provenance']['start_ns']
         assert [run['speed_min_rpm'], run['speed_max_rpm']] == pytest.approx(
             doc['replay']['measured_speed_range_rpm'])
-        matched = [c for c in cat.rows(catalog.critical_comparisons, [first])
+        matched = [c for c in cat.rows(catalog_schema.critical_comparisons, [first])
                    if c['status'] == 'matched']
         expected = [c for c in doc['critical_speed_comparison'] if c['status'] == 'matched']
         assert sorted((c['order'], c['mode_index'], round(c['measured_rpm'], 6))
                       for c in matched) == \
             sorted((c['order'], c['mode_index'], round(c['measured_rpm'], 6)) for c in expected)
-        paired = sum(r['paired'] for r in cat.rows(catalog.measured_resonances, [first]))
+        paired = sum(r['paired'] for r in cat.rows(catalog_schema.measured_resonances, [first]))
         assert paired == len({(c['order'], round(c['measured_rpm'], 3)) for c in expected})
         # A failed replay of the same key replaces the run and leaves no child rows.
         cat.write_run(key_of('bag1'), None, error='bag1: damaged')
@@ -172,8 +172,8 @@ def test_writer_killed_mid_write_leaves_whole_runs(catalog_target, summary_doc):
     with catalog.open_catalog(catalog_target) as cat:
         ids = [r['id'] for r in cat.runs()]
         assert len(ids) == 3
-        per_run = [sum(1 for e in cat.rows(catalog.alarm_events, [i])) for i in ids]
-        criticals = [len(cat.rows(catalog.predicted_criticals, [i])) for i in ids]
+        per_run = [sum(1 for e in cat.rows(catalog_schema.alarm_events, [i])) for i in ids]
+        criticals = [len(cat.rows(catalog_schema.predicted_criticals, [i])) for i in ids]
     assert per_run == [events] * 3
     assert criticals == [len(summary_doc['predicted_critical_speeds'])] * 3
 

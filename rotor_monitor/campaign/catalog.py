@@ -2,25 +2,14 @@
 Run catalog: every replay of a test campaign as rows of one database.
 
 SQLAlchemy 2 Core. An embedded SQLite file by default
-(:func:`default_catalog_url`: ``$XDG_DATA_HOME/rotor_monitor/catalog.sqlite``,
+(:func:`default_catalog_path`: ``$XDG_DATA_HOME/rotor_monitor/catalog.sqlite``,
 else ``~/.local/share/rotor_monitor/catalog.sqlite``); a
 ``postgresql://`` URL stores the same schema in PostgreSQL through
 psycopg 3. The schema is versioned with Alembic
 (:mod:`rotor_monitor.campaign.migrations`): :func:`open_catalog` upgrades a
-catalog to the head revision before use.
-
-Tables (SI units or the unit in the column name; rpm and Hz for speeds):
-
-* ``runs`` one replay of one bag with one config; key (``bag_sha256``,
-  ``config_sha256``): a re-replay replaces the run. ``status`` 'ok' or
-  'failed' (``error`` says why); rig, bag and config (its text), time span,
-  speed range, data-quality counters, software version, report folder;
-* ``predicted_criticals`` every predicted critical speed of the run;
-* ``critical_comparisons`` each predicted critical against its paired
-  measured resonance: error, AF, margin, time inside the margin;
-* ``measured_resonances`` every identified resonance, ``paired`` when a
-  prediction explains it;
-* ``alarm_events`` the alarm history.
+catalog to the head revision before use. The tables are
+:mod:`rotor_monitor.campaign.catalog_schema`, what a run writes into them
+:mod:`rotor_monitor.campaign.catalog_rows`.
 
 Writes (:meth:`Catalog.write_run`) are one transaction: a run is in the
 catalog whole or not at all. Concurrent writers are safe: the run row is
@@ -29,154 +18,27 @@ PostgreSQL); SQLite runs in WAL mode, takes its write lock at BEGIN
 (``BEGIN IMMEDIATE``) with a busy timeout, and a write that still finds
 the database locked is retried.
 """
+from collections.abc import Iterable
 from dataclasses import dataclass
-import datetime as dt
 import hashlib
-from importlib.metadata import PackageNotFoundError, version
-import json
-import math
 import os
 from pathlib import Path
 import random
 import time
-from typing import Any, Iterable, Optional
+from typing import Any, Optional
 
 from rotor_model.errors import RotorModelError
-from sqlalchemy import (
-    BigInteger,
-    Boolean,
-    Column,
-    create_engine,
-    DateTime,
-    delete,
-    event,
-    Float,
-    ForeignKey,
-    Index,
-    insert,
-    Integer,
-    MetaData,
-    select,
-    String,
-    Table,
-    Text,
-    text,
-    UniqueConstraint,
-)
+from rotor_monitor.campaign.catalog_rows import child_rows, run_row
+from rotor_monitor.campaign.catalog_schema import CHILD_TABLES, runs
+from sqlalchemy import create_engine, delete, event, insert, select, Table, text
 from sqlalchemy.engine import Connection, Engine, make_url
 from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError, SQLAlchemyError
 
-NS = 1_000_000_000
-OK_STATUS = 'ok'
-FAILED_STATUS = 'failed'
 # SQLite: how long a writer waits for the lock, and how often a locked write is retried.
 BUSY_TIMEOUT_MS = 30000
 WRITE_ATTEMPTS = 8
 # PostgreSQL advisory lock that serialises schema upgrades (any constant unique to us).
 UPGRADE_LOCK_KEY = 0x726F746F72  # 'rotor'
-
-metadata = MetaData()
-
-runs = Table(
-    'runs', metadata,
-    Column('id', Integer, primary_key=True, autoincrement=True),
-    Column('bag_sha256', String(64), nullable=False),
-    Column('config_sha256', String(64), nullable=False),
-    Column('status', String(16), nullable=False),
-    Column('error', Text, nullable=False, default=''),
-    Column('rig', Text, nullable=False, default=''),
-    Column('bag_path', Text, nullable=False),
-    Column('config_path', Text, nullable=False),
-    Column('config_text', Text, nullable=False),
-    Column('params_text', Text, nullable=False, default=''),
-    Column('start_ns', BigInteger),
-    Column('end_ns', BigInteger),
-    Column('duration_s', Float),
-    Column('speed_min_rpm', Float),
-    Column('speed_max_rpm', Float),
-    Column('wall_s', Float),
-    Column('stream_gap_s', Float),
-    Column('speed_gap_s', Float),
-    Column('sensor_problem_s', Float),
-    Column('damaged', Text, nullable=False, default=''),
-    Column('missing_json', Text, nullable=False, default='[]'),
-    Column('counters_json', Text, nullable=False, default='{}'),
-    Column('software_version', String(64), nullable=False),
-    Column('report_dir', Text, nullable=False, default=''),
-    Column('written_at', DateTime(timezone=True), nullable=False),
-    UniqueConstraint('bag_sha256', 'config_sha256', name='uq_runs_bag_config'),
-)
-Index('ix_runs_rig', runs.c.rig)
-
-predicted_criticals = Table(
-    'predicted_criticals', metadata,
-    Column('run_id', Integer, ForeignKey('runs.id', ondelete='CASCADE'), nullable=False),
-    Column('order', Float, nullable=False),
-    Column('mode_index', Integer, nullable=False),
-    Column('family', String(32), nullable=False),
-    Column('whirl', String(16), nullable=False),
-    Column('rpm', Float, nullable=False),
-    Column('frequency_hz', Float, nullable=False),
-    Column('damping_ratio', Float),
-    Column('amplification_factor', Float),
-    Column('required_margin_pct', Float),
-    Column('actual_margin_pct', Float),
-)
-Index('ix_predicted_criticals_run', predicted_criticals.c.run_id)
-
-critical_comparisons = Table(
-    'critical_comparisons', metadata,
-    Column('run_id', Integer, ForeignKey('runs.id', ondelete='CASCADE'), nullable=False),
-    Column('order', Float, nullable=False),
-    Column('mode_index', Integer, nullable=False),
-    Column('family', String(32), nullable=False),
-    Column('whirl', String(16), nullable=False),
-    Column('status', String(32), nullable=False),
-    Column('predicted_rpm', Float, nullable=False),
-    Column('predicted_af', Float),
-    Column('measured_rpm', Float),
-    Column('measured_af', Float),
-    Column('error_pct', Float),
-    Column('required_margin_pct', Float),
-    Column('actual_margin_pct', Float),
-    Column('margin_ok', Boolean),
-    Column('time_within_margin_s', Float),
-)
-Index('ix_critical_comparisons_run', critical_comparisons.c.run_id)
-
-measured_resonances = Table(
-    'measured_resonances', metadata,
-    Column('run_id', Integer, ForeignKey('runs.id', ondelete='CASCADE'), nullable=False),
-    Column('order', Float, nullable=False),
-    Column('rpm', Float, nullable=False),
-    Column('frequency_hz', Float, nullable=False),
-    Column('amplification_factor', Float),
-    Column('channel', String(64), nullable=False),
-    Column('method', String(32), nullable=False),
-    Column('paired', Boolean, nullable=False),
-)
-Index('ix_measured_resonances_run', measured_resonances.c.run_id)
-
-alarm_events = Table(
-    'alarm_events', metadata,
-    Column('run_id', Integer, ForeignKey('runs.id', ondelete='CASCADE'), nullable=False),
-    Column('t_s', Float, nullable=False),
-    Column('source', String(128), nullable=False),
-    Column('level', String(8), nullable=False),
-    Column('kind', String(32), nullable=False),
-    Column('message', Text, nullable=False),
-)
-Index('ix_alarm_events_run', alarm_events.c.run_id)
-
-CHILD_TABLES = (predicted_criticals, critical_comparisons, measured_resonances, alarm_events)
-
-
-def software_version() -> str:
-    """Return the installed rotor_monitor version ('unknown' when not installed)."""
-    try:
-        return version('rotor_monitor')
-    except PackageNotFoundError:
-        return 'unknown'
 
 
 def default_catalog_path() -> Path:
@@ -281,15 +143,6 @@ def _one_line(err: BaseException) -> str:
     return ' '.join(str(err).split())
 
 
-def _num(value: Any) -> Optional[float]:
-    """Return a finite float, or None (JSON null, NaN, missing)."""
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        return None
-    return value if math.isfinite(value) else None
-
-
 def bag_sha256(path: str) -> str:
     """
     Return the content hash of a bag: its file, or every file of its directory.
@@ -299,14 +152,14 @@ def bag_sha256(path: str) -> str:
     path when it cannot be read.
     """
     from rotor_monitor.offline.replay import sha256_of
-    path = Path(path)
+    bag = Path(path)
     digest = hashlib.sha256()
     try:
-        files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else [path]
+        files = sorted(p for p in bag.iterdir() if p.is_file()) if bag.is_dir() else [bag]
         for p in files:
             digest.update(f'{p.name}\0{sha256_of(p)}\0'.encode())
     except OSError as err:
-        raise RotorModelError(f'bag {path}: cannot read ({err.strerror or err})') from None
+        raise RotorModelError(f'bag {bag}: cannot read ({err.strerror or err})') from None
     return digest.hexdigest()
 
 
@@ -344,72 +197,6 @@ def run_key(bag: str, config: str, params_file: str = '') -> RunKey:
         except (OSError, UnicodeDecodeError) as err:
             raise RotorModelError(f'{option} {path}: cannot read ({err})') from None
     return RunKey(bag_sha256(bag), config_sha256(*texts), str(bag), str(config), *texts)
-
-
-def _run_row(key: RunKey, doc: Optional[dict], error: str, report_dir: str) -> dict:
-    """Return the ``runs`` row of a replay summary ``doc`` (None for a failed run)."""
-    row = {'bag_sha256': key.bag_sha256, 'config_sha256': key.config_sha256,
-           'status': FAILED_STATUS if doc is None else OK_STATUS, 'error': error,
-           'bag_path': key.bag_path, 'config_path': key.config_path,
-           'config_text': key.config_text, 'params_text': key.params_text,
-           'software_version': software_version(), 'report_dir': report_dir,
-           'written_at': dt.datetime.now(dt.timezone.utc), 'rig': '', 'start_ns': None,
-           'end_ns': None, 'duration_s': None, 'speed_min_rpm': None, 'speed_max_rpm': None,
-           'wall_s': None, 'stream_gap_s': None, 'speed_gap_s': None,
-           'sensor_problem_s': None, 'damaged': '', 'missing_json': '[]',
-           'counters_json': '{}'}
-    if doc is None:
-        return row
-    prov, rep, cov = doc['provenance'], doc['replay'], doc['coverage']
-    low, high = (rep.get('measured_speed_range_rpm') or [None, None])[:2]
-    row.update(
-        rig=doc['rig'], start_ns=prov.get('start_ns'), end_ns=prov.get('end_ns'),
-        duration_s=_num(rep['data_s']), speed_min_rpm=_num(low), speed_max_rpm=_num(high),
-        wall_s=_num(rep['wall_s']), stream_gap_s=_num(cov['stream_gap_total_s']),
-        speed_gap_s=_num(cov['speed_gap_total_s']),
-        sensor_problem_s=sum(kind['total_s'] for problems in cov['sensor_problems'].values()
-                             for kind in problems.values()),
-        damaged=cov.get('damaged') or '', missing_json=json.dumps(doc['missing']),
-        counters_json=json.dumps(doc['counters']))
-    return row
-
-
-def _child_rows(run_id: int, doc: dict) -> dict:
-    """Return {table: [rows]} of a replay summary ``doc``."""
-    paired = {(round(c['order'], 6), round(c['measured_rpm'], 3))
-              for c in doc['critical_speed_comparison'] if c.get('measured_rpm') is not None}
-    return {
-        predicted_criticals: [
-            {'run_id': run_id, 'order': c['order'], 'mode_index': c['mode_index'],
-             'family': c['family'], 'whirl': c['whirl'], 'rpm': c['rpm'],
-             'frequency_hz': c['frequency_hz'], 'damping_ratio': _num(c.get('damping_ratio')),
-             'amplification_factor': _num(c.get('amplification_factor')),
-             'required_margin_pct': _num(c.get('required_margin_pct')),
-             'actual_margin_pct': _num(c.get('actual_margin_pct'))}
-            for c in doc['predicted_critical_speeds']],
-        critical_comparisons: [
-            {'run_id': run_id, 'order': c['order'], 'mode_index': c['mode_index'],
-             'family': c['family'], 'whirl': c['whirl'], 'status': c['status'],
-             'predicted_rpm': c['predicted_rpm'], 'predicted_af': _num(c.get('predicted_af')),
-             'measured_rpm': _num(c.get('measured_rpm')),
-             'measured_af': _num(c.get('measured_af')), 'error_pct': _num(c.get('error_pct')),
-             'required_margin_pct': _num(c.get('required_margin_pct')),
-             'actual_margin_pct': _num(c.get('actual_margin_pct')),
-             'margin_ok': c.get('margin_ok'),
-             'time_within_margin_s': _num(c.get('time_within_margin_s'))}
-            for c in doc['critical_speed_comparison']],
-        measured_resonances: [
-            {'run_id': run_id, 'order': m['order'], 'rpm': m['rpm'],
-             'frequency_hz': m['frequency_hz'],
-             'amplification_factor': _num(m.get('amplification_factor')),
-             'channel': m.get('channel') or '', 'method': m.get('method') or '',
-             'paired': (round(m['order'], 6), round(m['rpm'], 3)) in paired}
-            for m in doc['measured_resonances']],
-        alarm_events: [
-            {'run_id': run_id, 't_s': e['t_s'], 'source': e['source'], 'level': e['level'],
-             'kind': e['kind'], 'message': e['message']}
-            for e in doc['alarms']['events']],
-    }
 
 
 class Catalog:
@@ -463,8 +250,9 @@ class Catalog:
     def _write(self, connection: Connection, key: RunKey, doc: Optional[dict], error: str,
                report_dir: str) -> int:
         """Upsert the run row (locks it), replace its child rows; return the run id."""
-        row = _run_row(key, doc, error, report_dir)
+        row = run_row(key, doc, error, report_dir)
         dialect = connection.dialect.name
+        upsert: Any  # postgresql's or sqlite's insert: the same on_conflict_do_update
         if dialect == 'postgresql':
             from sqlalchemy.dialects.postgresql import insert as upsert
         elif dialect == 'sqlite':
@@ -481,12 +269,12 @@ class Catalog:
         for table in CHILD_TABLES:
             connection.execute(delete(table).where(table.c.run_id == run_id))
         if doc is not None:
-            for table, rows in _child_rows(run_id, doc).items():
+            for table, rows in child_rows(run_id, doc).items():
                 if rows:
                     connection.execute(insert(table), rows)
         return run_id
 
-    def find_run(self, key: RunKey) -> Optional[dict]:
+    def find_run(self, key: RunKey) -> Optional[dict[str, Any]]:
         """Return the run row of ``key`` as a dict, or None when it is not in the catalog."""
         with self.engine.connect() as connection:
             row = connection.execute(select(runs).where(
@@ -494,7 +282,7 @@ class Catalog:
                 runs.c.config_sha256 == key.config_sha256)).mappings().first()
         return None if row is None else dict(row)
 
-    def runs(self, rig: str = '', status: str = '') -> list:
+    def runs(self, rig: str = '', status: str = '') -> list[dict[str, Any]]:
         """Return the run rows (dicts), oldest data first; filter by ``rig`` / ``status``."""
         query = select(runs).order_by(runs.c.start_ns, runs.c.id)
         if rig:
@@ -504,7 +292,7 @@ class Catalog:
         with self.engine.connect() as connection:
             return [dict(r) for r in connection.execute(query).mappings()]
 
-    def rows(self, table: Table, run_ids: Iterable[int]) -> list:
+    def rows(self, table: Table, run_ids: Iterable[int]) -> list[dict[str, Any]]:
         """Return the child-table records of the given runs, as dicts."""
         ids = list(run_ids)
         if not ids:
@@ -513,7 +301,7 @@ class Catalog:
             return [dict(r) for r in connection.execute(
                 select(table).where(table.c.run_id.in_(ids))).mappings()]
 
-    def counts(self) -> dict:
+    def counts(self) -> dict[str, int]:
         """Return {table name: row count} of every table."""
         from sqlalchemy import func
         with self.engine.connect() as connection:
@@ -538,7 +326,7 @@ def open_catalog(target: str = '') -> Catalog:
                 continue
             engine.dispose()
             raise RotorModelError(f'--catalog {display_url(engine.url)}: cannot open '
-                                  f'({_one_line(err.orig)})') from None
+                                  f'({_one_line(err.orig or err)})') from None
         except SQLAlchemyError as err:
             engine.dispose()
             raise RotorModelError(f'--catalog {display_url(engine.url)}: cannot open '

@@ -39,12 +39,12 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402 - the backend must be chosen first
 import numpy as np  # noqa: E402
 from rotor_model.errors import RotorModelError  # noqa: E402
-from rotor_monitor.campaign.catalog import (  # noqa: E402
+from rotor_monitor.campaign.catalog import open_catalog  # noqa: E402
+from rotor_monitor.campaign.catalog_schema import (  # noqa: E402
     alarm_events,
     critical_comparisons,
     FAILED_STATUS,
     OK_STATUS,
-    open_catalog,
 )
 from rotor_monitor.offline.report import _fmt, _png, _table, jsonable  # noqa: E402
 

@@ -6,7 +6,8 @@ The connection is the one :func:`rotor_monitor.campaign.catalog.upgrade` passes 
 opened from ``-x catalog=PATH_OR_URL`` (default the user's catalog).
 """
 from alembic import context
-from rotor_monitor.campaign.catalog import make_engine, metadata
+from rotor_monitor.campaign.catalog import make_engine
+from rotor_monitor.campaign.catalog_schema import metadata
 
 
 def run_migrations(connection):

@@ -2,8 +2,8 @@
 Initial run catalog: runs, predicted criticals, comparisons, resonances, alarm events.
 
 A migration is a frozen snapshot of the schema at its revision, so the
-tables are spelled out here rather than taken from rotor_monitor.campaign.catalog
-(test_catalog checks that head matches the module's metadata).
+tables are spelled out here rather than taken from
+rotor_monitor.campaign.catalog_schema (test_catalog checks that head matches its metadata).
 
 Revision ID: 0001
 Revises:
