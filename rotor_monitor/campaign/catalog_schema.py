@@ -39,6 +39,20 @@ from sqlalchemy import (
 OK_STATUS = 'ok'
 FAILED_STATUS = 'failed'
 
+
+def _run_id() -> Column:
+    """Return the run_id column of a child table (its rows are deleted with their run)."""
+    return Column('run_id', Integer, ForeignKey('runs.id', ondelete='CASCADE'), nullable=False)
+
+
+def _mode_columns() -> list[Column]:
+    """Return the columns naming a predicted critical: order, mode, family, whirl."""
+    return [Column('order', Float, nullable=False),
+            Column('mode_index', Integer, nullable=False),
+            Column('family', String(32), nullable=False),
+            Column('whirl', String(16), nullable=False)]
+
+
 metadata = MetaData()
 
 runs = Table(
@@ -74,11 +88,7 @@ Index('ix_runs_rig', runs.c.rig)
 
 predicted_criticals = Table(
     'predicted_criticals', metadata,
-    Column('run_id', Integer, ForeignKey('runs.id', ondelete='CASCADE'), nullable=False),
-    Column('order', Float, nullable=False),
-    Column('mode_index', Integer, nullable=False),
-    Column('family', String(32), nullable=False),
-    Column('whirl', String(16), nullable=False),
+    _run_id(), *_mode_columns(),
     Column('rpm', Float, nullable=False),
     Column('frequency_hz', Float, nullable=False),
     Column('damping_ratio', Float),
@@ -90,11 +100,7 @@ Index('ix_predicted_criticals_run', predicted_criticals.c.run_id)
 
 critical_comparisons = Table(
     'critical_comparisons', metadata,
-    Column('run_id', Integer, ForeignKey('runs.id', ondelete='CASCADE'), nullable=False),
-    Column('order', Float, nullable=False),
-    Column('mode_index', Integer, nullable=False),
-    Column('family', String(32), nullable=False),
-    Column('whirl', String(16), nullable=False),
+    _run_id(), *_mode_columns(),
     Column('status', String(32), nullable=False),
     Column('predicted_rpm', Float, nullable=False),
     Column('predicted_af', Float),
@@ -110,7 +116,7 @@ Index('ix_critical_comparisons_run', critical_comparisons.c.run_id)
 
 measured_resonances = Table(
     'measured_resonances', metadata,
-    Column('run_id', Integer, ForeignKey('runs.id', ondelete='CASCADE'), nullable=False),
+    _run_id(),
     Column('order', Float, nullable=False),
     Column('rpm', Float, nullable=False),
     Column('frequency_hz', Float, nullable=False),
@@ -123,7 +129,7 @@ Index('ix_measured_resonances_run', measured_resonances.c.run_id)
 
 alarm_events = Table(
     'alarm_events', metadata,
-    Column('run_id', Integer, ForeignKey('runs.id', ondelete='CASCADE'), nullable=False),
+    _run_id(),
     Column('t_s', Float, nullable=False),
     Column('source', String(128), nullable=False),
     Column('level', String(8), nullable=False),
