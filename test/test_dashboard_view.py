@@ -1,21 +1,25 @@
 """
-The Rerun dashboard layout (blueprint): panels with room at 1920x1080, legends placed.
+The Rerun dashboard layout (blueprint): panels with room at 1400 px, no legend over data.
 
 The structure is checked on the blueprint objects (panel kinds, tabs, shares,
-legend corners) because a headless screenshot of the web viewer depends on
-how fast a software rasteriser streams the recording (machine load);
-docs/report-and-dashboard.md gives the commands that take one.
+legends, series colours named in titles); test_v1_dashboard_screenshot.py
+takes the screenshot of the web viewer in headless Chromium and checks the
+picture (slow: it waits for the software rasteriser to stream the recording).
 """
 import numpy as np
 import rerun.blueprint as rrb
+from rerun.blueprint.visualizers import Visualizer
 from rerun.chunk import RrdReader
 from rotor_monitor.records import VibrationBlock
+from rotor_monitor.views.layout import SERIES_COLOURS, TAB_NAMES
 from rotor_monitor.views.rerun_view import blueprint, RerunSinks, RerunView
 
 CHANNELS = ('pb_y', 'pb_z', 'block_y', 'block_z')
-# At 1920 px wide less the blueprint and selection panels (~500 px), three panels side by side
-# would be ~470 px each, too narrow for axis labels and legends: two at most.
+ORDERS = (0.5, 1.0, 1.5, 2.0)
+# At 1400 px wide (side panels collapsed), three panels side by side would be ~460 px each,
+# too narrow for axis labels and titles: two at most.
 MAX_SIDE_BY_SIDE = 2
+PLOTS = ('TimeSeriesView', 'BarChartView')
 
 
 def views(item):
@@ -43,11 +47,12 @@ def legend(view):
 
 
 def test_dashboard_is_tabs_with_room_for_campbell_and_waterfalls():
-    """Tabs Overview/Campbell/Waterfalls/Signals; Campbell 3:2; a waterfall tab per sensor."""
-    root = blueprint(CHANNELS).root_container
+    """Tabs Overview/Orders/Campbell/Waterfalls/Signals; Campbell 3:2; a grid or tab per sensor."""
+    root = blueprint(CHANNELS, ORDERS).root_container
     assert root.kind.name.lower() == 'tabs'
-    assert [c.name for c in root.contents] == ['Overview', 'Campbell', 'Waterfalls', 'Signals']
-    overview, campbell, waterfalls, signals = root.contents
+    assert [c.name for c in root.contents] == list(TAB_NAMES) == [
+        'Overview', 'Orders', 'Campbell', 'Waterfalls', 'Signals']
+    overview, orders, campbell, waterfalls, signals = root.contents
     assert [type(v).__name__ for v in campbell.contents] == ['Spatial2DView', 'Spatial2DView']
     assert [str(v.origin) for v in campbell.contents] == ['campbell', 'order_tracks']
     shares = list(campbell.column_shares)
@@ -59,25 +64,78 @@ def test_dashboard_is_tabs_with_room_for_campbell_and_waterfalls():
                                                        f'waterfall/speed/{name}']
         assert all(type(v).__name__ == 'TensorView' for v in views(tab))
     assert any(type(v).__name__ == 'TextLogView' for v in views(overview))
-    assert [type(v).__name__ for v in views(signals)] == ['TimeSeriesView']
+    for tab, entity in ((orders, 'orders'), (signals, 'signal')):
+        assert tab.kind.name.lower() == 'grid' and tab.grid_columns == 2
+        assert [str(v.origin) for v in views(tab)] == [f'{entity}/{c}' for c in CHANNELS]
 
 
-def test_no_row_squeezes_more_than_two_panels_and_legends_are_placed():
-    """No horizontal row of more than two views; plot legends top-left or hidden."""
-    root = blueprint(CHANNELS).root_container
+def test_no_row_squeezes_more_than_two_panels_and_no_plot_shows_a_legend():
+    """No horizontal row (or grid row) of more than two views; every plot's legend hidden."""
+    root = blueprint(CHANNELS, ORDERS).root_container
     for box in containers(root):
-        if box.kind.name.lower() == 'horizontal':
+        kind = box.kind.name.lower()
+        if kind == 'horizontal':
             assert len(box.contents) <= MAX_SIDE_BY_SIDE, [v.name for v in views(box)]
-    for view in views(root):
-        if type(view).__name__ in ('TimeSeriesView', 'BarChartView'):
-            corner, visible = legend(view)
-            assert visible is False or corner == rrb.Corner2D.LeftTop.value, view.name
+        if kind == 'grid':
+            assert box.grid_columns <= MAX_SIDE_BY_SIDE, box.name
+    plots = [v for v in views(root) if type(v).__name__ in PLOTS]
+    assert len(plots) == 3 + 2 * len(CHANNELS)
+    for view in plots:
+        assert legend(view)[1] is False, f'{view.name}: a legend would cover data'
+
+
+def override_colours(view):
+    """Return {entity path: packed RGBA} of the colour overrides of a view."""
+    found = {}
+    for path, visualizers in (view.visualizer_overrides or {}).items():
+        for visualizer in visualizers if isinstance(visualizers, list) else [visualizers]:
+            if not isinstance(visualizer, Visualizer):
+                visualizer = visualizer.visualizer()
+            for batch in visualizer.overrides:
+                if 'color' in str(batch.component_descriptor()).lower():
+                    found[str(path)] = batch.as_arrow_array().to_pylist()[0]
+    return found
+
+
+def packed(rgb):
+    """Return an sRGB triple packed as Rerun's RGBA u32 (alpha 255)."""
+    r, g, b = rgb
+    return (r << 24) | (g << 16) | (b << 8) | 0xFF
+
+
+def test_every_multi_series_plot_names_the_colour_it_gives_each_series():
+    """The title says 'pb_y blue, pb_z orange, ...'; the overrides give exactly those colours."""
+    root = blueprint(CHANNELS, ORDERS).root_container
+    by_name = {v.name: v for v in views(root)}
+    expected = {
+        'Overall velocity RMS (mm/s)': {f'/overall/{c}/velocity_rms_mm_s': c for c in CHANNELS},
+        'Latest spectrum (m/s^2 peak vs Hz)': {f'/spectrum/{c}': c for c in CHANNELS},
+        'Order tracks, every sensor (x rpm, y mm/s peak)': {
+            f'/order_tracks/{c}/{o:g}x': f'{o:g}x' for c in CHANNELS for o in ORDERS},
+        **{f'{c}: order amplitudes (mm/s peak)': {f'/orders/{c}/{o:g}x': f'{o:g}x'
+                                                  for o in ORDERS} for c in CHANNELS},
+    }
+    for what, series in expected.items():
+        names = list(dict.fromkeys(series.values()))
+        title = f'{what}: ' + ', '.join(f'{n} {SERIES_COLOURS[i][0]}'
+                                        for i, n in enumerate(names))
+        assert title in by_name, (title, sorted(by_name))
+        colours = override_colours(by_name[title])
+        assert colours == {path: packed(SERIES_COLOURS[names.index(name)][1])
+                           for path, name in series.items()}, title
+    assert len({rgb for _, rgb in SERIES_COLOURS}) == len(SERIES_COLOURS)
 
 
 def test_dashboard_without_channels_still_has_every_tab():
     """Before the first vibration block (no channel known) the layout is already complete."""
     root = blueprint(()).root_container
-    assert [c.name for c in root.contents] == ['Overview', 'Campbell', 'Waterfalls', 'Signals']
+    assert [c.name for c in root.contents] == list(TAB_NAMES)
+    assert all(views(tab) for tab in root.contents)
+
+
+def test_time_panel_is_collapsed_to_its_controls():
+    """The time panel (streams list and timeline) would take a quarter of the height."""
+    assert str(blueprint(CHANNELS, ORDERS).time_panel.state).lower() == 'collapsed'
 
 
 def test_the_blueprint_reaches_the_recording(tmp_path):
@@ -96,4 +154,4 @@ def test_the_blueprint_reaches_the_recording(tmp_path):
         if 'ContainerBlueprint:display_name' in batch.schema.names:
             names.update(str(v[0]) for v in
                          batch.column('ContainerBlueprint:display_name').to_pylist() if v)
-    assert {'Overview', 'Campbell', 'Waterfalls', 'Signals', *CHANNELS} <= names
+    assert {*TAB_NAMES, *CHANNELS} <= names

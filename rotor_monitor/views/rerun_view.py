@@ -23,6 +23,10 @@ Entities (timeline ``stamp`` = message time):
   ``campbell/measured_peaks`` (2-D plot: x rpm, y Hz);
 * ``alarms/log`` the alarm log (TextLog).
 
+The layout (blueprint) that shows them is :mod:`rotor_monitor.views.layout`;
+it is sent again when the channels or the tracked orders change (it colours
+each series).
+
 2-D plots (Campbell, order tracks) are in data units under a root whose
 transform flips y up and scales it to a square view; their views show every
 point logged up to the time cursor, so the worker keeps no growing history.
@@ -44,7 +48,6 @@ import time
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 import rerun_cli
 from rotor_monitor.analysis.comparator import ComparatorOutput
 from rotor_monitor.records import (
@@ -57,6 +60,7 @@ from rotor_monitor.records import (
     VibrationBlock,
     WARN,
 )
+from rotor_monitor.views.layout import blueprint, order_name
 
 TEXT_LEVEL = {OK: rr.TextLogLevel.INFO, WARN: rr.TextLogLevel.WARN,
               ERROR: rr.TextLogLevel.ERROR, STALE: rr.TextLogLevel.DEBUG}
@@ -88,6 +92,17 @@ class RerunSinks:
         return self.spawn or self.serve_grpc or bool(self.save_path)
 
 
+def rerun_binary() -> str:
+    """
+    Return the path of the rerun CLI bundled with rerun-sdk (or ``$RERUN_CLI_PATH``).
+
+    The native binary itself, not the python wrapper, so that terminating the
+    child process ends the server.
+    """
+    return os.environ.get('RERUN_CLI_PATH') or os.path.join(
+        os.path.dirname(rerun_cli.__file__), 'rerun')
+
+
 def _stamp(ns):
     """Return integer ns as a numpy datetime64 (ns) for the ``stamp`` timeline."""
     return np.datetime64(int(ns), 'ns')
@@ -96,68 +111,6 @@ def _stamp(ns):
 def _db(values):
     """Return 20 log10 of an amplitude array (floored at -200 dB)."""
     return 20.0 * np.log10(np.maximum(values, 1e-10))
-
-
-def _waterfall_tab(name: str):
-    """Return one sensor's tab: the waterfall against time above the one against speed."""
-    mapping = rrb.TensorScalarMapping(colormap='viridis')
-    return rrb.Vertical(
-        rrb.TensorView(origin=f'waterfall/time/{name}',
-                       name=f'{name}: waterfall vs time (frame x Hz, dB)',
-                       scalar_mapping=mapping, view_fit='Fill'),
-        rrb.TensorView(origin=f'waterfall/speed/{name}',
-                       name=f'{name}: waterfall vs speed (speed bin x Hz, dB)',
-                       scalar_mapping=mapping, view_fit='Fill'),
-        name=name)
-
-
-def blueprint(channels: tuple = ()) -> rrb.Blueprint:
-    """
-    Return the test-cell dashboard layout for ``channels`` (sensor names).
-
-    Four tabs, each filling a 1920x1080 window: 'Overview' (speed, overall
-    levels, order amplitudes, latest spectrum, alarm log), 'Campbell' (the
-    Campbell diagram with three fifths of the width, order tracks beside it),
-    'Waterfalls' (a tab per sensor: waterfall against time above waterfall
-    against speed) and 'Signals' (acceleration). Rerun draws plot legends
-    inside the plot: they sit in the top-left corner, where a run-up's rising
-    curves are not, and single-series plots have none (the title names it).
-    """
-    # 2-D plots accumulate points over the whole run (up to the time cursor).
-    history = rrb.VisibleTimeRange('stamp', start=rrb.TimeRangeBoundary.infinite(),
-                                   end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))
-    legend = rrb.PlotLegend(corner=rrb.Corner2D.LeftTop)
-    overview = rrb.Vertical(
-        rrb.Horizontal(
-            rrb.TimeSeriesView(origin='speed', name='Speed (rpm)',
-                               plot_legend=rrb.PlotLegend(visible=False)),
-            rrb.TimeSeriesView(origin='overall', name='Overall velocity RMS (mm/s)',
-                               plot_legend=legend),
-            column_shares=[1, 1]),
-        rrb.Horizontal(
-            rrb.TimeSeriesView(origin='orders', name='Order amplitudes (mm/s peak)',
-                               plot_legend=legend),
-            rrb.BarChartView(origin='spectrum', name='Spectrum (m/s^2 peak vs Hz)',
-                             plot_legend=legend),
-            column_shares=[1, 1]),
-        rrb.TextLogView(origin='alarms', name='Alarm log'),
-        row_shares=[2, 2, 1], name='Overview')
-    campbell = rrb.Horizontal(
-        rrb.Spatial2DView(origin='campbell', name='Campbell (x rpm, y Hz)', time_ranges=history),
-        rrb.Spatial2DView(origin='order_tracks', name='Order tracks (x rpm, y mm/s peak)',
-                          time_ranges=history),
-        column_shares=[3, 2], name='Campbell')
-    waterfalls = rrb.Tabs(*[_waterfall_tab(name) for name in channels], name='Waterfalls') \
-        if channels else rrb.Vertical(rrb.TensorView(origin='waterfall', name='Waterfalls'),
-                                      name='Waterfalls')
-    signals = rrb.Vertical(
-        rrb.TimeSeriesView(origin='signal', name='Acceleration (m/s^2)', plot_legend=legend),
-        name='Signals')
-    return rrb.Blueprint(
-        rrb.Tabs(overview, campbell, waterfalls, signals, active_tab=0),
-        rrb.TimePanel(timeline='stamp'),
-        collapse_panels=True,
-    )
 
 
 class RerunView:
@@ -196,6 +149,7 @@ class RerunView:
         self._cond = threading.Condition()
         self._closing = False
         self._channels = ()
+        self._orders = ()
         self._waterfall = {}
         self._speed_waterfall = {}
         self._tracks_scaled = False
@@ -226,11 +180,8 @@ class RerunView:
         CLI in a child process with ``--bind 127.0.0.1`` (ended by close()).
         """
         env = dict(os.environ, TELEMETRY_ENABLED='false', RERUN_TELEMETRY_ENABLED='false')
-        # The native binary itself (not the python wrapper) so terminate() ends the server.
-        binary = os.environ.get('RERUN_CLI_PATH') or os.path.join(
-            os.path.dirname(rerun_cli.__file__), 'rerun')
         self._server = subprocess.Popen(
-            [binary, '--serve-grpc', '--bind', '127.0.0.1', '--port', str(port)],
+            [rerun_binary(), '--serve-grpc', '--bind', '127.0.0.1', '--port', str(port)],
             env=env, stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         end = time.monotonic() + timeout_s
@@ -366,7 +317,7 @@ class RerunView:
         """Log the decimated time signal of every channel (one column send per channel)."""
         if block.channels != self._channels:
             self._channels = tuple(block.channels)
-            self.rec.send_blueprint(blueprint(self._channels))
+            self.rec.send_blueprint(blueprint(self._channels, self._orders))
         step = max(1, int(block.sample_rate_hz // self.decimate_hz))
         samples = block.samples[::step]
         times = block.stamp_ns + np.arange(samples.shape[0]) * int(step * 1e9
@@ -469,6 +420,10 @@ class RerunView:
         if not self._tracks_scaled:
             self._plot_root('order_tracks', max(float(self.speed_edges[-1]), 1.0), 10.0)
             self._tracks_scaled = True
+        if tuple(track.orders) != self._orders:
+            # The layout colours each order's series and names the colours in the titles.
+            self._orders = tuple(float(o) for o in track.orders)
+            self.rec.send_blueprint(blueprint(self._channels, self._orders))
         self.rec.set_time('stamp', timestamp=_stamp(track.stamp_ns))
         omega = track.speed_rpm / RPM_PER_RAD_S
         velocity = track.amplitude / (track.orders[:, None] * omega) * 1e3
@@ -480,8 +435,8 @@ class RerunView:
         for i, name in enumerate(channels):
             for j, order in enumerate(track.orders):
                 value = float(velocity[j, i])
-                self._series(f'orders/{name}/{order:g}x', track.stamp_ns, value)
-                self._series(f'order_tracks/{name}/{order:g}x', track.stamp_ns,
+                self._series(f'orders/{name}/{order_name(order)}', track.stamp_ns, value)
+                self._series(f'order_tracks/{name}/{order_name(order)}', track.stamp_ns,
                              (float(track.speed_rpm), value))
 
     def _log_events(self, events):
