@@ -1,4 +1,4 @@
-# SmEARF with the single-cylinder 4 hp engine (report figs. 13-17, section 3).
+# SmEARF with the single-cylinder 4 hp engine (report figs. 13-18, section 3).
 #
 # The report gives no dimensions. Every length, diameter, mass, inertia and
 # support stiffness below is ASSUMED (plausible for a 4 hp / 3 kW test cell)
@@ -6,8 +6,19 @@
 # measured with the impact hammer: a first mode near 50 Hz dominated by engine
 # block pitch, and modes near 130 Hz and 240 Hz that are shaft modes with
 # little engine-block motion. Shafts follow fig. 14 from the dynamometer end:
-# XHD, GBX, shft2, TQT, shft3, spindle, shft4, PB, then the flex-disk hub and
-# the engine crank stub (flywheel) carried by the block's main bearings.
+# XHD, GBX, shft2, TQT, shft3, spindle, shft4, PB, then the engine coupling
+# (c8 - hub - c9, a double-flex disc coupling) and the engine crank stub with
+# its flywheel, carried by the block's main bearings.
+#
+# Fig. 18: "the 1st and 2nd lateral modes split into forward and backward whirl
+# pairs due the engine/flywheel gyroscopic effects which become pronounced due
+# to the relatively soft engine mounts allowing whirl to occur". The values
+# marked "fig. 18" make that happen: the disc coupling lets the crank and
+# flywheel tilt with the block, and the block's CG height and yaw inertia bring
+# its pitch (49.3 Hz) and yaw (56.6 Hz) modes together, so I_p*Omega couples them
+# into a backward (falling) and a forward (rising) branch: 47.9 / 57.8 Hz at
+# 5000 rpm (docs/design-studies.md, figure 18). With stiff flanges at c8/c9 the
+# flywheel tilted only 0.35 rad per rad of block pitch and both stayed flat.
 rig: SmEARF 4 hp single-cylinder engine (assumed dimensions, calibrated to report sec. 3)
 materials:
   steel: {E: 205 GPa, G: 79 GPa, density: 7850 kg/m^3, internal_damping: 2e-5 s}
@@ -44,16 +55,20 @@ disks:
   # Flywheel (ASSUMED, not in the report): a 4 hp single-cylinder petrol engine of the
   # GX160 class (Honda GX160: 4.8 hp, 3600 rpm) has a cast flywheel with magneto magnets
   # and fan of about 3.5 kg on some 230 mm; with the starter cup and the dynamometer
-  # adaptor plate bolted to it, 5 kg on 240 mm, rim-heavy: I_p = 0.63 m r^2 =
+  # adaptor plate, 5 kg on 240 mm, rim-heavy: I_p = 0.63 m r^2 =
   # 0.63 * 5 kg * (0.12 m)^2 = 0.045 kg*m^2 (a uniform disk: 0.5 m r^2 = 0.036), and
   # 35 mm thick: I_d = I_p/2 + m t^2/12 = 0.023 -> 0.025 kg*m^2 with the adaptor plate.
   # Heavier flywheels (a 170F diesel's 0.07 kg*m^2) drop the first torsional mode below the
-  # 50 Hz block pitch mode, against the hammer test. Its gyroscopics split the crank-side
-  # lateral pair near 240 Hz into backward/forward whirl (report fig. 18); the block's own
-  # pitch (50.7 Hz) and yaw (74.6 Hz) modes move by < 0.2 Hz to 6000 rpm because the crank
-  # is held laterally by the pillow-block shaft (stiff flanges c8, c9): the flywheel tilts
-  # only ~0.4 rad per rad of block pitch (docs/design-studies.md).
-  - {name: flywheel, at: crank@20 mm, mass: 5 kg, polar_inertia: 0.045 kg*m^2,
+  # 50 Hz block pitch mode, against the hammer test. fig. 18 position: on a horizontal-shaft engine
+  # the flywheel, fan and recoil starter sit on the crank's far end, outboard of main2,
+  # and the dynamometer takes the PTO end (c9), so crank@170 mm (was crank@20 mm, between
+  # the coupling and main1: overhung there, its own tilt pair at 229 Hz lay 7 Hz from the
+  # 236 Hz shaft pair and the two crossed under the hammer-test calibration's mount/c6
+  # changes). The adaptor plate is lumped in: its I_p acts on the block wherever it spins
+  # along the crank. Carried by the block and free to tilt with it (disc coupling
+  # c8-hub-c9), its I_p*Omega splits the block's pitch and yaw modes into backward/forward
+  # whirl (report fig. 18, docs/design-studies.md).
+  - {name: flywheel, at: crank@170 mm, mass: 5 kg, polar_inertia: 0.045 kg*m^2,
      diametral_inertia: 0.025 kg*m^2}
 bearings:
   - {name: b1, at: xhd@50 mm, k: {yy: 2e8 N/m, zz: 2e8 N/m, xx: 4e8 N/m}}
@@ -69,7 +84,7 @@ bearings:
   - {name: main1, at: crank@80 mm, to: engine_block, k: {yy: 1e8 N/m, zz: 1e8 N/m, xx: 4e8 N/m}}
   - {name: main2, at: crank@160 mm, to: engine_block, k: {yy: 1e8 N/m, zz: 1e8 N/m}}
 couplings:
-  # c1-c4, c8, c9: flange / disk couplings, stiffness from the unit-load FEA table (fig. 6)
+  # c1-c4: flange / disk couplings, stiffness from the unit-load FEA table (fig. 6)
   - {name: c1, between: [xhd@end, gbx@start], model: flange,
      geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e5 N*m/rad, ry: 1e5 N*m/rad, rx: {load: 1000 N*m, deflection: 4 mrad}}}
   - {name: c2, between: [gbx@end, shft2@start], model: flange,
@@ -83,15 +98,36 @@ couplings:
      geometry: {outer_radius: 100 mm, inner_radius: 40 mm, thickness: 12 mm}}
   - {name: c7, between: [shft4@end, pb@start], model: flex_disk, material: giubo,
      geometry: {outer_radius: 100 mm, inner_radius: 40 mm, thickness: 12 mm}}
+  # fig. 18: c8 - hub - c9 is the engine coupling: a double-flex disc coupling, the hub its spacer.
+  # An engine on soft mounts must be free to tilt and offset against the pillow-block
+  # shaft, and two disc packs with a spacer give exactly that (a single pack takes no
+  # parallel offset): radially, axially and torsionally stiff, soft in bending. With
+  # 1e5 N*m/rad in ry/rz (the stiff-flange value) the crank tilted only 0.35 rad per rad
+  # of block pitch, so the flywheel's gyroscopics never reached the block (report fig.
+  # 18 not reproduced). ry/rz = 1e3 N*m/rad per pack is CALIBRATED: it sets the block
+  # pitch mode at 0 rpm to the hammer test's 50 Hz (49.3 Hz; 300 -> ~47, 3e3 -> ~54 Hz).
+  # The axial term stays stiff: it holds the block fore-aft (the bushings alone, 1.3e5
+  # N/m axially each, would put a fore-aft mode at ~18 Hz, below the measured first mode).
   - {name: c8, between: [pb@end, hub@start], model: flange,
-     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e5 N*m/rad, ry: 1e5 N*m/rad, rx: 2e5 N*m/rad}}
+     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e3 N*m/rad, ry: 1e3 N*m/rad, rx: 2e5 N*m/rad}}
   - {name: c9, between: [hub@end, crank@start], model: flange,
-     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e5 N*m/rad, ry: 1e5 N*m/rad, rx: 2e5 N*m/rad}}
+     geometry: {y: 5e8 N/m, z: 5e8 N/m, x: 5e8 N/m, rz: 1e3 N*m/rad, ry: 1e3 N*m/rad, rx: 2e5 N*m/rad}}
 bodies:
   - name: engine_block
     mass: 30 kg
-    center_of_gravity: [2.21 m, 0 m, 0.12 m]
-    inertia: {xx: 0.35, yy: 0.45, zz: 0.40}
+    # fig. 18: CG 40 mm above the crank axis (ASSUMED by arithmetic): about 2/3 of a horizontal-shaft
+    # single's mass (crankcase, crankshaft, flywheel cover, starter, base) sits around the
+    # crank axis and 1/3 (inclined cylinder, head, carburettor, tank) ~0.12 m above it:
+    # 0.12 m / 3 = 0.04 m. (0.12 m put the whole block mass above it: the driveline holds
+    # the crank axially, so the block pitched about the crank axis with I_yy + m h^2 =
+    # 0.88 kg*m^2 against 0.40 in yaw, and pitch and yaw could never come together.)
+    center_of_gravity: [2.21 m, 0 m, 0.04 m]
+    # fig. 18: I_zz from the engine's envelope (Honda GX160 class, 312 x 362 x 346 mm along
+    # the crank x across x high): a box's I_zz / I_yy = (312^2 + 362^2) / (312^2 + 346^2)
+    # = 1.05, so I_zz = 1.05 * 0.45 = 0.47 kg*m^2 (was 0.40: yaw inertia below pitch, unlike
+    # the box). I_xx is kept at 0.35: the box's 1.16 * 0.45 = 0.52 would put the roll mode at
+    # 112 Hz, and mounts x1.3 move it into the 125-131 Hz cluster of shaft modes.
+    inertia: {xx: 0.35, yy: 0.45, zz: 0.47}
     mounts:
       - {name: m1, at: [2.14 m, 0.17 m, 0.05 m], model: cylindrical_bushing, material: rubber,
          geometry: {outer_radius: 50 mm, inner_radius: 4 mm, length: 40 mm, axis: x},

@@ -6,9 +6,9 @@ the peaks of the computed FRF on the same grid, and each computed peak with
 a model mode of eq. 11 at the test speed, giving frequency errors per mode.
 Both steps use the shared :func:`rotor_model.pairing.pair` (one-to-one,
 within ``max_error_pct``); with two or more outputs the second also compares
-shapes: the MAC between the measured FRFs across the outputs at the peak
-(the operating deflection shape, which a resonance makes proportional to
-its mode shape) and each mode's shape at the outputs. The
+shapes: the MAC between the quadrature part of the measured FRFs across the
+outputs at the peak (which a resonance makes proportional to its mode shape:
+quadrature peak picking) and each mode's shape at the outputs. The
 FRF shape correlation is FRAC = |Σ H_m*·H_a|² / (Σ|H_m|²·Σ|H_a|²) over the
 common frequency points (1 for identical shapes, any scaling ignored).
 """
@@ -20,6 +20,10 @@ from rotor_model.forced import frf, FRF_UNITS, output_matrix, pick_peaks
 from rotor_model.measured import overlap_mask
 from rotor_model.modal import mac
 from rotor_model.pairing import pair
+
+# The part of an FRF in quadrature with the force (receptance phase -90 deg at resonance):
+# imaginary for receptance and accelerance (-omega^2 H), real for mobility (i omega H).
+_RESONANT_PART = {'receptance': np.imag, 'mobility': np.real, 'accelerance': np.imag}
 
 
 @dataclass
@@ -160,9 +164,13 @@ def correlate(model, measured: list, input_dof: str, outputs: list, speed_rad_s:
     explained = np.flatnonzero(np.isfinite(model_peak))
     shapes = None
     if len(outputs) > 1 and explained.size:
-        # Operating deflection shape at each peak against each mode's shape at the sensors.
-        ods = np.array([[data[n][np.argmin(np.abs(grids[n] - np.median(groups[g]['fm'])))]
-                         for n in outputs] for g in explained])
+        # Deflection shape at each peak against each mode's shape at the sensors: only the
+        # quadrature part (Ewins, quadrature peak picking). At resonance a lightly damped mode
+        # responds 90 deg from the force, while the other modes' off-resonance response and the
+        # driving point's residual are nearly in phase and would dominate the raw ODS.
+        ods = _RESONANT_PART[kind](np.array(
+            [[data[n][np.argmin(np.abs(grids[n] - np.median(groups[g]['fm'])))]
+              for n in outputs] for g in explained]))
         at_sensors = output_matrix(model, outputs) @ np.column_stack(
             [m.shape for m in flexible])
         shapes = mac(ods.T, at_sensors)
@@ -205,16 +213,21 @@ def measured_peaks_document(result, source=''):
     """
     Measured peak frequencies for ``rotor-model calibrate --measured``.
 
-    ``{"speed_rpm", "source", "measured": [{"frequency_hz", "family"?,
-    "model_hz"?, "mode_index"?}]}``: family, frequency and index of the
-    paired model mode (omitted for unpaired peaks).
+    ``{"speed_rpm", "source", "measured": [{"frequency_hz", "family",
+    "model_hz", "mode_index"}], "unmatched": [{"frequency_hz"}]}``: the
+    paired peaks with family, frequency and index of their model mode; the
+    peaks no mode explains under ``unmatched``, which calibrate never reads
+    (as the replay's ``--calibrate-out``): a peak without its mode would be
+    fitted to whatever mode is nearest.
     """
     peaks = [{'frequency_hz': round(p.measured_hz, 4), 'family': p.family,
               'model_hz': round(p.mode_hz, 4), 'mode_index': p.mode_index}
              for p in result.pairs]
-    peaks += [{'frequency_hz': round(f, 4)} for f in result.unpaired_hz]
     peaks.sort(key=lambda p: p['frequency_hz'])
-    return {'speed_rpm': result.speed_rpm, 'source': source, 'measured': peaks}
+    document = {'speed_rpm': result.speed_rpm, 'source': source, 'measured': peaks}
+    if result.unpaired_hz:
+        document['unmatched'] = [{'frequency_hz': round(f, 4)} for f in sorted(result.unpaired_hz)]
+    return document
 
 
 def plot_overlay(result, path):

@@ -6,10 +6,10 @@ engine/flywheel gyroscopic effects which become pronounced due to the relatively
 engine mounts allowing whirl to occur." The block's pitch (about y) and yaw (about z)
 modes are the pair: the flywheel spinning in the block's main bearings couples them by
 I_p Ω, so with speed the lower (pitch) branch whirls backward and falls, the upper (yaw)
-branch whirls forward and rises. config/smearf_4hp_disc_coupling.yaml models the engine
-coupling c8-hub-c9 as a double-flex disc coupling; on config/smearf_4hp.yaml (stiff
-flanges) the crank cannot tilt with the block and both stay flat (50.71 -> 50.70 Hz,
-74.60 -> 74.56 Hz at 5000 rpm), so every test here fails on that rig.
+branch whirls forward and rises. config/smearf_4hp.yaml models the engine coupling
+c8-hub-c9 as a double-flex disc coupling; with the former stiff flanges there (git
+7764572's smearf_4hp.yaml) the crank could not tilt with the block and both stayed flat
+(50.71 -> 50.70 Hz, 74.60 -> 74.56 Hz at 5000 rpm), so every split test here failed.
 """
 import math
 import pathlib
@@ -19,7 +19,7 @@ import pytest
 from rotor_model import studies
 from rotor_model.modal import modes
 
-SMEARF = pathlib.Path(__file__).resolve().parents[1] / 'config' / 'smearf_4hp_disc_coupling.yaml'
+SMEARF = pathlib.Path(__file__).resolve().parents[1] / 'config' / 'smearf_4hp.yaml'
 BLOCK_SHARE = 0.5          # body energy fraction of a block-involved mode
 
 

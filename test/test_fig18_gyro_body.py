@@ -123,22 +123,3 @@ def test_converges_as_the_bearings_stiffen():
     assert all(b < a for a, b in zip(errors, errors[1:])), errors
     assert errors[-1] < 1e-3 < errors[0]
 
-
-def test_smearf_flywheel_splits_the_crank_side_pair():
-    """Shipped SmEARF: the ~240 Hz pair whirls apart by > 4.5 Hz at 6000 rpm (was 2.9 Hz)."""
-    import pathlib
-    config = pathlib.Path(__file__).resolve().parents[1] / 'config' / 'smearf_4hp.yaml'
-    model = studies.build(studies.load_document(config))
-
-    def pair(rpm):
-        found = modes(model, rpm * math.pi / 30, 16)
-        return [m for m in found if m.family == 'lateral' and 200 < m.frequency_hz < 260]
-
-    still, spinning = pair(0.0), pair(6000.0)
-    assert len(still) == len(spinning) == 2
-    assert all(m.frequency_hz == pytest.approx(240.0, rel=0.05) for m in still)
-    assert abs(still[1].frequency_hz - still[0].frequency_hz) < 2.0
-    assert [m.whirl for m in spinning] == ['backward', 'forward']
-    assert spinning[1].frequency_hz - spinning[0].frequency_hz > 4.5
-    assert min(m.frequency_hz for m in modes(model, 0.0, 4) if not m.is_rigid) == \
-        pytest.approx(50.0, rel=0.10)

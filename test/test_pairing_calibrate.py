@@ -6,6 +6,16 @@ Before, calibrate re-paired each measured peak with the mode nearest its
 ``model_hz`` in the *updated* model (the 98.4 Hz peak ended on the former
 74.9 Hz yaw mode) and fitted mounts 1.61, c6 0.84. Now the peaks follow the
 shapes of the modes the correlation paired them with.
+
+The hammer strikes the pillow-block shaft at its accelerometer (pb_z, a
+driving-point FRF), as a test engineer does to identify a coupling: c6 is
+seen only through the shaft pairs (125 / 227 Hz in the truth), and a blow on
+the block face puts almost nothing into them (their accelerance at pb_z is
+0.023 and 0.0009 m/s^2/N from the block face, 0.56 and 1.54 from pb_z), so
+there the 125 Hz peak is taken by the 131.8 Hz crank/hub tilt mode next to
+it and c6 comes back 0.75. The block's pitch and bounce (55 / 92 Hz) still
+show at the block accelerometers and carry the mounts. A z blow excites
+the z plane only, so the outputs are the z sensors.
 """
 import pytest
 from rotor_model import studies
@@ -16,8 +26,8 @@ from rotor_monitor.shipped import config_path
 CONFIG = config_path('smearf_4hp.yaml')
 MOUNTS = 'bodies.engine_block.mounts.stiffness_scale'
 C6 = 'couplings.c6.stiffness_scale'
-OUTPUTS = 'block_y,block_z,block_face_z,pb_y,pb_z'
-HAMMER = 'block_face_z'   # the block-face accelerometer's point: excites bounce, pitch and yaw
+OUTPUTS = 'block_z,block_face_z,pb_z'
+HAMMER = 'pb_z'   # the pillow-block shaft, next to the flex disks: excites the shaft pairs
 
 
 @pytest.mark.slow
