@@ -39,11 +39,11 @@ FULL_MODES = ('rrd_columns', 'rrd_per_value', 'no_rrd')
 
 def child(bag, mode, outdir):
     """Replay ``bag`` with the report in this process as ``mode``; print one JSON line."""
-    from rotor_monitor.offline import replay as replay_module
+    from rotor_monitor.offline import alarm_replay
     from rotor_monitor.offline.replay import replay, ReplaySettings
     from rotor_monitor.offline.report import write_report
     if mode == 'rrd_per_value':
-        replay_module.RERUN_COLUMN_ROWS = 0
+        alarm_replay.RERUN_COLUMN_ROWS = 0
     start = time.perf_counter()
     rrd = '' if mode == 'no_rrd' else os.path.join(outdir, 'replay.rrd')
     result = replay(bag, CONFIG, ReplaySettings(progress=False, rerun_path=rrd))

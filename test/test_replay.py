@@ -132,14 +132,14 @@ def test_one_process_gives_the_two_process_result(clean):
 
 
 @pytest.mark.slow
-def test_a_failed_order_process_loses_nothing(clean, monkeypatch, capsys):
+def test_a_failed_order_process_loses_nothing(clean, monkeypatch, caplog):
     """If the second process dies, the orders are tracked in this one: the same replay."""
-    import rotor_monitor.offline.replay as replay_module
+    import rotor_monitor.offline.order_replay as order_replay
     result, _, _, bag = clean
-    monkeypatch.setattr(replay_module, '_order_worker', lambda *args: os._exit(3))
+    monkeypatch.setattr(order_replay, '_order_worker', lambda *args: os._exit(3))
     again = replay(bag, CONFIG, ReplaySettings(comparator=SETTINGS.comparator, progress=False))
     assert 'exit code 3' in again.counters['order_process_error']
-    assert 'tracking the orders in this process instead' in capsys.readouterr().err
+    assert 'tracking the orders in this process instead' in caplog.text
     assert_same_replay(again, result)
 
 

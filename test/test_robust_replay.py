@@ -216,18 +216,18 @@ def test_a_signal_stops_the_replay_cleanly(clean_bag, tmp_path, signum):
 
 
 @pytest.mark.slow
-def test_a_result_cut_off_mid_send_falls_back(clean_bag, monkeypatch, capsys):
+def test_a_result_cut_off_mid_send_falls_back(clean_bag, monkeypatch, caplog):
     """The order process killed while sending its result: no traceback, orders tracked here."""
-    import rotor_monitor.offline.replay as replay_module
+    import rotor_monitor.offline.order_replay as order_replay
     bag, clean = clean_bag
 
     def dies_mid_send(conn, *args):
         data = pickle.dumps(('ok', b'x' * 100000))
         conn._send(len(data).to_bytes(4, 'big', signed=True) + data[:5000])  # half a message
         os._exit(9)
-    monkeypatch.setattr(replay_module, '_order_worker', dies_mid_send)
+    monkeypatch.setattr(order_replay, '_order_worker', dies_mid_send)
     result = replay(bag, CONFIG, replace(SETTINGS, parallel=True))
     assert 'exit code -9' in result.counters['order_process_error'] or \
         'exit code 9' in result.counters['order_process_error']
-    assert 'tracking the orders in this process instead' in capsys.readouterr().err
+    assert 'tracking the orders in this process instead' in caplog.text
     assert result.store.count.sum() == clean.store.count.sum()

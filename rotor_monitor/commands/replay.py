@@ -18,12 +18,18 @@ The comparator runs with the comparator node's parameters (``--params-file``: th
 parameters YAML, e.g. config/comparator_node.yaml), so the alarm
 history is the live node's.
 """
+import argparse
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
+import logging
 import math
 from pathlib import Path
 import sys
+from typing import Any
 
 from rotor_model.errors import RotorModelError
+from rotor_monitor.analysis.comparator import ComparatorConfig
 from rotor_monitor.analysis.comparator_params import check_ranges, comparator_config, PARAMETERS
 from rotor_monitor.ingest.can_codec import FRAME_FAULTS
 from rotor_monitor.ingest.sources import MAX_LISTED
@@ -31,9 +37,9 @@ from rotor_monitor.offline.replay import replay, ReplaySettings, staged_report
 import yaml
 
 
-def comparator_from_params(path):
+def comparator_from_params(path: str) -> ComparatorConfig:
     """
-    Return the ComparatorConfig of a comparator_node parameters YAML (node defaults if None).
+    Return the ComparatorConfig of a comparator_node parameters YAML (node defaults if '').
 
     Raises RotorModelError naming the file and the unknown or invalid parameter.
     """
@@ -68,7 +74,7 @@ def comparator_from_params(path):
         raise RotorModelError(f'--params-file {path}: {err}') from None
 
 
-def register(subparsers):
+def register(subparsers: Any) -> None:
     """Add the ``replay`` subcommand."""
     p = subparsers.add_parser(
         'replay', help='replay a recorded bag against the predictions: order tracking, '
@@ -107,7 +113,26 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
-def run(args):
+@contextmanager
+def _library_messages_on_stderr() -> Iterator[None]:
+    """
+    Show what the replay library logs for its user (warnings and errors) on stderr while open.
+
+    E.g. 'rotor-monitor replay: interrupted; no report written, ...'; the
+    handler goes again at the end (a CLI run in-process leaves no handler).
+    """
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setLevel(logging.WARNING)
+    handler.setFormatter(logging.Formatter('rotor-monitor replay: %(message)s'))
+    logger = logging.getLogger('rotor_monitor.offline')
+    logger.addHandler(handler)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+
+
+def run(args: argparse.Namespace) -> int:
     """Replay, write the report; return the exit status (0, or 2 for bad input)."""
     from rotor_monitor.analysis.resonance_pairing import calibration_document
     from rotor_monitor.offline.report import write_report
@@ -127,7 +152,7 @@ def run(args):
         progress=not args.quiet, parallel=not args.single_process)
     # Written into a temporary sibling, renamed at the end: a failed or interrupted run
     # (Ctrl-C, SIGTERM) leaves the previous report untouched and no partial file.
-    with staged_report(outdir) as stage:
+    with _library_messages_on_stderr(), staged_report(outdir) as stage:
         result = replay(args.bag, args.config, settings if args.no_rerun else
                         replace(settings, rerun_path=str(stage / 'replay.rrd')))
         doc = write_report(result, stage)
@@ -144,11 +169,11 @@ def run(args):
     if not args.no_catalog:
         from rotor_monitor.campaign.catalog import record_replay
         print('catalog: ' + record_replay(args.catalog, args.bag, args.config, args.params_file,
-                                          doc, outdir))
+                                          doc, str(outdir)))
     return 0
 
 
-def print_summary(doc, outdir):
+def print_summary(doc: dict, outdir: Path) -> None:
     """Print a replay report's critical-speed table and what was missing (``doc`` its summary)."""
     rep = doc['replay']
     print(f'{doc["rig"]}: {rep["data_s"]:.1f} s of data in {rep["wall_s"]:.1f} s '
