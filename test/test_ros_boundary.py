@@ -17,7 +17,9 @@ from rotor_monitor.shipped import config_path
 
 OFFLINE_MODULES = (
     'rotor_model.cli', 'rotor_model.assembly', 'rotor_model.campbell', 'rotor_model.forced',
-    'rotor_monitor.cli', 'rotor_monitor.ingest.sources', 'rotor_monitor.ingest.can_codec',
+    'rotor_monitor.cli', 'rotor_monitor.ingest.sources', 'rotor_monitor.ingest.source_base',
+    'rotor_monitor.ingest.can_sources', 'rotor_monitor.ingest.bag_source',
+    'rotor_monitor.ingest.bag_types', 'rotor_monitor.ingest.can_codec',
     'rotor_monitor.ingest.block_assembler', 'rotor_monitor.analysis.dsp',
     'rotor_monitor.analysis.order_tracking', 'rotor_monitor.alarms',
     'rotor_monitor.analysis.comparator', 'rotor_monitor.analysis.prediction',

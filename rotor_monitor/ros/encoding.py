@@ -17,9 +17,10 @@ import functools
 import importlib
 import math
 import types
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+from rotor_model.results import FAMILIES, Family, Whirl, WHIRLS
 from rotor_monitor.ingest.can_codec import ACCELERATION_UNITS
 from rotor_monitor.records import AlarmStatus, OverallLevel, SpeedSample, VibrationBlock
 from rotor_monitor.ros.messages import (
@@ -77,8 +78,8 @@ def ros_classes() -> types.SimpleNamespace:
     return types.SimpleNamespace(**classes)
 
 
-def typed_class(name: str) -> type:
-    """Return the rclpy class of rotor_monitor_msgs/msg/``name``."""
+def typed_class(name: str) -> Any:
+    """Return the rclpy class of rotor_monitor_msgs/msg/``name`` (its constants typed Any)."""
     return msg_class(f'{MSGS_PACKAGE}/msg/{name}')
 
 
@@ -117,12 +118,22 @@ def code_of(names: Sequence[str], value: str, what: str) -> int:
     return names.index(value)
 
 
-def name_of(names: Sequence[str], code: float, topic: str, what: str) -> str:
+def _name_of(names: Sequence[str], code: float, topic: str, what: str) -> str:
     """Return the categorical name for integer ``code`` (inverse of ``code_of``)."""
     if not -0.5 < code < len(names) - 0.5:  # also False for NaN
         raise MessageFormatError(
             f'{topic}: {what} code {float(code)!r}, allowed 0..{len(names) - 1}')
     return names[int(round(code))]
+
+
+def family_of(code: float, topic: str, what: str) -> Family:
+    """Return the mode family of ``code``, an index into FAMILIES; raise naming ``what``."""
+    return cast(Family, _name_of(FAMILIES, code, topic, what))
+
+
+def whirl_of(code: float, topic: str, what: str) -> Whirl:
+    """Return the whirl direction of ``code``, an index into WHIRLS; raise naming ``what``."""
+    return cast(Whirl, _name_of(WHIRLS, code, topic, what))
 
 
 def finite(value: float, topic: str, what: str) -> float:

@@ -28,13 +28,14 @@ from rotor_model.results import (
 from rotor_monitor.records import ModesAtSpeed, Prediction
 from rotor_monitor.ros.encoding import (
     code_of,
+    family_of,
     finite,
-    name_of,
     ros_classes,
     RosMessage,
     set_stamp,
     split_meta,
     typed_class,
+    whirl_of,
 )
 from rotor_monitor.ros.messages import (
     CAMPBELL_COLUMNS,
@@ -171,8 +172,8 @@ def _critical_speeds_of_table(msg: RosMessage, topic: str) -> list[CriticalSpeed
     index = _indices(table[:, 2], topic, 'mode_index')
     return [CriticalSpeed(
         rpm=float(r[0]), order=float(r[1]), mode_index=int(i),
-        frequency_hz=float(r[3]), family=name_of(FAMILIES, r[4], topic, 'family'),
-        whirl=name_of(WHIRLS, r[5], topic, 'whirl'), damping_ratio=float(r[6]),
+        frequency_hz=float(r[3]), family=family_of(r[4], topic, 'family'),
+        whirl=whirl_of(r[5], topic, 'whirl'), damping_ratio=float(r[6]),
         amplification_factor=float(r[7]), required_margin_pct=float(r[8]),
         actual_margin_pct=float(r[9])) for r, i in zip(table, index)]
 
@@ -200,8 +201,8 @@ def _campbell_of_table(msg: RosMessage, topic: str) -> tuple[CampbellResult, str
                 raise MessageFormatError(f'{topic}: mode {index[s]} uses other speeds than mode '
                                          f'{index[0]}; every mode needs the same speed grid')
             modes.append(TrackedMode(
-                index=int(index[s]), family=name_of(FAMILIES, rows[0, 2], topic, 'family'),
-                whirl=name_of(WHIRLS, rows[0, 3], topic, 'whirl'),
+                index=int(index[s]), family=family_of(rows[0, 2], topic, 'family'),
+                whirl=whirl_of(rows[0, 3], topic, 'whirl'),
                 frequency_hz=rows[:, 4].copy(), damping_ratio=rows[:, 5].copy()))
     campbell = CampbellResult(speeds_rpm=speeds, modes=modes, orders=orders,
                               critical_speeds=[], operating_range_rpm=(op_range[0], op_range[1]))
@@ -215,8 +216,8 @@ def _modes_of_table(msg: RosMessage, topic: str) -> ModesAtSpeed:
         speed_rpm=float(table[0, 0]) if len(table) else math.nan,
         mode_index=_indices(table[:, 1], topic, 'mode_index'), frequency_hz=table[:, 4].copy(),
         damping_ratio=table[:, 5].copy(),
-        family=tuple(name_of(FAMILIES, c, topic, 'family') for c in table[:, 2]),
-        whirl=tuple(name_of(WHIRLS, c, topic, 'whirl') for c in table[:, 3]))
+        family=tuple(family_of(c, topic, 'family') for c in table[:, 2]),
+        whirl=tuple(whirl_of(c, topic, 'whirl') for c in table[:, 3]))
 
 
 # -- typed messages (rotor_monitor_msgs) ------------------------------------------------------
@@ -237,8 +238,8 @@ def _decode_onsets(onsets: Iterable[RosMessage], topic: str) -> list[Instability
     return [InstabilityOnset(
         rpm=finite(o.rpm, topic, f'instability_onsets[{i}].rpm'),
         mode_index=int(o.mode_index),
-        family=name_of(FAMILIES, int(o.family), topic, f'instability_onsets[{i}].family'),
-        whirl=name_of(WHIRLS, int(o.whirl), topic, f'instability_onsets[{i}].whirl'),
+        family=family_of(int(o.family), topic, f'instability_onsets[{i}].family'),
+        whirl=whirl_of(int(o.whirl), topic, f'instability_onsets[{i}].whirl'),
         frequency_hz=float(o.frequency_hz), min_damping_ratio=float(o.min_damping_ratio),
         min_damping_rpm=float(o.min_damping_rpm), mechanism=str(o.mechanism),
         from_start=bool(o.from_start)) for i, o in enumerate(onsets)]
@@ -279,8 +280,8 @@ def _decode_critical_speeds_typed(msg: RosMessage, topic: str) -> list[CriticalS
             rpm=finite(cs.rpm, topic, f'{where}.rpm'),
             order=finite(cs.order, topic, f'{where}.order'), mode_index=int(cs.mode_index),
             frequency_hz=finite(cs.frequency_hz, topic, f'{where}.frequency_hz'),
-            family=name_of(FAMILIES, int(cs.family), topic, f'{where}.family'),
-            whirl=name_of(WHIRLS, int(cs.whirl), topic, f'{where}.whirl'),
+            family=family_of(int(cs.family), topic, f'{where}.family'),
+            whirl=whirl_of(int(cs.whirl), topic, f'{where}.whirl'),
             damping_ratio=float(cs.damping_ratio),
             amplification_factor=float(cs.amplification_factor),
             required_margin_pct=float(cs.required_margin_pct),
@@ -326,8 +327,8 @@ def _decode_campbell_typed(msg: RosMessage, topic: str) -> tuple[CampbellResult,
                 f'ratios for {speeds.size} speeds_rpm; every mode needs one per speed')
         modes.append(TrackedMode(
             index=int(m.mode_index),
-            family=name_of(FAMILIES, int(m.family), topic, f'modes[{i}].family'),
-            whirl=name_of(WHIRLS, int(m.whirl), topic, f'modes[{i}].whirl'),
+            family=family_of(int(m.family), topic, f'modes[{i}].family'),
+            whirl=whirl_of(int(m.whirl), topic, f'modes[{i}].whirl'),
             frequency_hz=freq, damping_ratio=zeta))
     campbell = CampbellResult(
         speeds_rpm=speeds, modes=modes, orders=[float(o) for o in msg.orders],
@@ -364,9 +365,9 @@ def _decode_modes_typed(msg: RosMessage, topic: str) -> ModesAtSpeed:
         mode_index=np.array([int(m.mode_index) for m in modes], int),
         frequency_hz=np.array([float(m.frequency_hz) for m in modes]),
         damping_ratio=np.array([float(m.damping_ratio) for m in modes]),
-        family=tuple(name_of(FAMILIES, int(m.family), topic, f'modes[{i}].family')
+        family=tuple(family_of(int(m.family), topic, f'modes[{i}].family')
                      for i, m in enumerate(modes)),
-        whirl=tuple(name_of(WHIRLS, int(m.whirl), topic, f'modes[{i}].whirl')
+        whirl=tuple(whirl_of(int(m.whirl), topic, f'modes[{i}].whirl')
                     for i, m in enumerate(modes)))
 
 
