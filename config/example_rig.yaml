@@ -58,7 +58,11 @@ bodies:
 engine: {cylinders: 1, strokes: 4}
 operating_range: {min: 1500 rpm, max: 6000 rpm}
 sensors:
-  - {name: pb_y, at: pb@30 mm, direction: y, unbalance: [{at: pb@200 mm, me: 2e-4 kg*m}]}
-  - {name: pb_z, at: pb@30 mm, direction: z}
+  # An XY proximity-probe pair on the pillow-block shaft's coupling end (pb@end, 30 mm
+  # outboard of b6, next to the flexible coupling c4 to the engine crank), where the shaft
+  # moves. At pb@30 mm they read the journal inside b5 (5e7 N/m), which pins the shaft:
+  # the FRF and unbalance experiments there found no resonance peak at all.
+  - {name: pb_y, at: pb@end, direction: y, unbalance: [{at: pb@200 mm, me: 2e-4 kg*m}]}
+  - {name: pb_z, at: pb@end, direction: z}
   - {name: block_y, at: engine_block, direction: y}
   - {name: block_z, at: engine_block, direction: z}
