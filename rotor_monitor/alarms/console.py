@@ -12,8 +12,17 @@ from collections import deque
 from dataclasses import dataclass
 import math
 import sys
+from typing import Any, Callable, Optional, TextIO
 
-from rotor_monitor.records import ERROR, LEVEL_NAMES, OK, STALE, WARN
+from rotor_monitor.records import (
+    AlarmStatus,
+    ERROR,
+    LEVEL_NAMES,
+    OK,
+    OverallLevel,
+    STALE,
+    WARN,
+)
 
 NS = 1_000_000_000
 # Colour of each level (OK, WARN, ERROR, STALE), as an annunciator panel shows them.
@@ -35,7 +44,7 @@ class LevelChange:
 
     stamp_ns: int
     source: str
-    level: object
+    level: Optional[int]
     message: str
     speed_rpm: str = ''
 
@@ -47,7 +56,7 @@ class StalePeriods:
     count: int = 0
     total_s: float = 0.0
     longest_s: float = 0.0
-    since_ns: object = None
+    since_ns: Optional[int] = None
 
     def close(self, stamp_ns: int) -> None:
         """End the open period at ``stamp_ns`` (no-op when none is open)."""
@@ -72,14 +81,15 @@ class AlarmBoard:
 
     def __init__(self) -> None:
         """Start with nothing seen."""
-        self.statuses = {}
-        self.overall = {}
-        self.first_out = None
-        self.events = deque(maxlen=EVENT_LINES)
-        self.stale = {}
+        self.statuses: dict[str, AlarmStatus] = {}
+        self.overall: dict[str, OverallLevel] = {}
+        # (source, level, stamp ns) of the first source that alarmed, None while all is well
+        self.first_out: Optional[tuple[str, int, Optional[int]]] = None
+        self.events: deque[LevelChange] = deque(maxlen=EVENT_LINES)
+        self.stale: dict[str, StalePeriods] = {}
         self.changes = 0
-        self.worst = {}
-        self.last_stamp_ns = None
+        self.worst: dict[str, int] = {}
+        self.last_stamp_ns: Optional[int] = None
         self.malformed = 0
         self._last_event = ''
 
@@ -132,7 +142,7 @@ class AlarmBoard:
         for level in levels:
             self.overall[level.sensor] = level
 
-    def finish(self, stamp_ns: int = None) -> None:
+    def finish(self, stamp_ns: Optional[int] = None) -> None:
         """Close the STALE periods still open (at ``stamp_ns``, default the last array)."""
         end = self.last_stamp_ns if stamp_ns is None else stamp_ns
         if end is None:
@@ -161,7 +171,7 @@ class AlarmBoard:
 SEVERITY = (OK, STALE, WARN, ERROR)
 
 
-def clock_text(stamp_ns: int, start_ns: int = None) -> str:
+def clock_text(stamp_ns: int, start_ns: Optional[int] = None) -> str:
     """Return a stamp as 'HH:MM:SS.s' UTC, or seconds since ``start_ns`` ('  12.3 s')."""
     if start_ns is not None:
         return f'{(stamp_ns - start_ns) / NS:6.1f} s'
@@ -169,7 +179,7 @@ def clock_text(stamp_ns: int, start_ns: int = None) -> str:
     return f'{int(seconds // 3600):02d}:{int(seconds % 3600 // 60):02d}:{seconds % 60:04.1f}'
 
 
-def format_change(change: LevelChange, start_ns: int = None) -> str:
+def format_change(change: LevelChange, start_ns: Optional[int] = None) -> str:
     """Return the one log line of a LevelChange: time, level, source, speed, message."""
     when = clock_text(change.stamp_ns, start_ns)
     speed = f' at {change.speed_rpm} rpm' if change.speed_rpm else ''
@@ -178,7 +188,7 @@ def format_change(change: LevelChange, start_ns: int = None) -> str:
     return f'[{when}] {LEVEL_NAMES[change.level]:5s} {change.source}{speed}: {change.message}'
 
 
-def render(board: AlarmBoard, title: str = 'alarms'):
+def render(board: AlarmBoard, title: str = 'alarms') -> Any:
     """Return the console view of ``board`` (a rich renderable: tables and the event log)."""
     from rich.console import Group
     from rich.table import Table
@@ -188,9 +198,10 @@ def render(board: AlarmBoard, title: str = 'alarms'):
         source, level, stamp_ns = board.first_out
         head.append('   first out: ')
         head.append(f'{source} {LEVEL_NAMES[level]}', style=LEVEL_STYLES[level])
-        head.append(f' at {clock_text(stamp_ns)}')
+        if stamp_ns is not None:
+            head.append(f' at {clock_text(stamp_ns)}')
     nearest = board.nearest_critical()
-    parts = [head, Text(f'nearest critical: {nearest}' if nearest else
+    parts: list[Any] = [head, Text(f'nearest critical: {nearest}' if nearest else
                         'nearest critical: none known yet')]
     sources = Table(expand=True)
     for column in ('source', 'level', 'message'):
@@ -206,11 +217,10 @@ def render(board: AlarmBoard, title: str = 'alarms'):
         for column in ('sensor', 'level', 'velocity RMS mm/s', '1x peak mm/s', 'speed rpm'):
             overall.add_column(column, justify='left' if column in ('sensor', 'level')
                                else 'right')
-        for sensor, level in board.overall.items():
-            overall.add_row(sensor, Text(LEVEL_NAMES[level.level],
-                                         style=LEVEL_STYLES[level.level]),
-                            _number(level.velocity_rms_mm_s, 2),
-                            _number(level.amplitude_1x_mm_s, 2), _number(level.speed_rpm, 0))
+        for sensor, row in board.overall.items():
+            overall.add_row(sensor, Text(LEVEL_NAMES[row.level], style=LEVEL_STYLES[row.level]),
+                            _number(row.velocity_rms_mm_s, 2),
+                            _number(row.amplitude_1x_mm_s, 2), _number(row.speed_rpm, 0))
         parts.append(overall)
     parts.append(Text('events:', style='bold'))
     parts.extend(Text(format_change(c), style=LEVEL_STYLES[c.level] if c.level is not None
@@ -238,29 +248,28 @@ def ros_namespace(text: str) -> str:
     return namespace
 
 
-def change_printer_node(namespace: str = '', out=None):
+def change_printer_node(namespace: str = '', out: Optional[TextIO] = None) -> Any:
     """
     Return a node printing each alarm level change and event of ``namespace`` as one line.
 
-    For ``rotor-monitor up``: add it to the suite's executor. Its ``board``
-    attribute is the AlarmBoard it feeds.
+    For ``rotor-monitor up``: add it to the suite's executor.
     """
     import rclpy
     node = rclpy.create_node('alarm_printer', namespace=ros_namespace(namespace),
                              start_parameter_services=False)
-    node.board = AlarmBoard()
-    watch(node, node.board, print_changes(out))
+    watch(node, AlarmBoard(), print_changes(out))
     return node
 
 
-def print_changes(out=None):
+def print_changes(out: Optional[TextIO] = None) -> Callable[[LevelChange], None]:
     """Return a callback printing each LevelChange as one line on ``out`` (default stdout)."""
     def emit(change: LevelChange) -> None:
         print(format_change(change), file=out or sys.stdout, flush=True)
     return emit
 
 
-def watch(node, board: AlarmBoard, on_change=None):
+def watch(node: Any, board: AlarmBoard,
+          on_change: Optional[Callable[[LevelChange], None]] = None) -> Callable[[], bool]:
     """
     Subscribe ``node`` to the ``alarms`` and ``vibration/overall`` topics, feeding ``board``.
 
