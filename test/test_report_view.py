@@ -4,8 +4,8 @@ What an engineer sees in report.html: the summary box first, readable plots, rea
 A 25 s run-up of the example rig's true rig (+5 % stiffness) is replayed and
 its report written; the page is rendered in headless Chromium (Debian's
 ``chromium``) at 1400 px and read back (DOM, console, screenshot); the
-figures are checked on the matplotlib objects (colour bars, axes cut to the
-data, masked bins) by catching them before they become PNGs.
+figures are checked on the matplotlib Figure objects the report functions
+return (colour bars, axes cut to the data, masked bins) before they become PNGs.
 """
 from dataclasses import replace
 import json
@@ -20,10 +20,21 @@ from helpers import REPLAY_CONFIG as CONFIG
 from helpers import REPLAY_FS as FS
 from helpers import REPLAY_PERTURB as PERTURB
 from helpers import REPLAY_SETTINGS as SETTINGS
+from matplotlib.figure import Figure
 import numpy as np
 import pytest
+from rotor_monitor.analysis.resonance_pairing import search_tolerance_pct
 from rotor_monitor.offline import report
 from rotor_monitor.offline.replay import replay, ReplaySettings
+from rotor_monitor.offline.report_coverage import run_clock
+from rotor_monitor.offline.report_figures import (
+    approached_criticals,
+    bode_figure,
+    speed_alarm_figure,
+    steady_phase,
+)
+from rotor_monitor.offline.report_speed_maps import cascade_figure, fill_gaps, order_map_figure
+from rotor_monitor.offline.report_summary import margin_band_rpm, plausibility_flags
 from rotor_monitor.sim.simulator import RigSimulator
 
 CHROMIUM = shutil.which('chromium') or shutil.which('chromium-browser')
@@ -73,7 +84,7 @@ def test_page_in_chromium_opens_with_the_summary_and_no_console_error(written, t
     box = dom[summary_at:dom.index('</div>', summary_at)]
     worst = head['worst_vibration']
     assert f'{worst["velocity_rms_mm_s"]:.1f} mm/s RMS' in box and worst['sensor'] in box
-    assert report.run_clock(worst['t_s']) in box
+    assert run_clock(worst['t_s']) in box
     assert f'{head["model_agreement"]["median_error_pct"]:+.1f} %' in box
     for row in head['criticals']:
         if row['status'] != 'not reached':
@@ -113,7 +124,7 @@ def test_page_has_human_times_readable_counters_and_explained_zones(written):
     assert 'counters are zero</summary>' in page
     if any('setpoints x' in s['message'] for s in doc['alarms']['final']):
         assert 'below the raised setpoints' in page
-    assert report.run_clock(125.04) == '2:05.0' and report.run_clock(None) == '-'
+    assert run_clock(125.04) == '2:05.0' and run_clock(None) == '-'
 
 
 def test_every_critical_not_observed_has_a_reason_from_the_data(written):
@@ -132,7 +143,7 @@ def test_every_critical_not_observed_has_a_reason_from_the_data(written):
             reason = row['reason']
             assert reason, f'no reason for the not-observed critical at {c.predicted.rpm:.0f} rpm'
             if 'pairs with another mode' not in reason:
-                tol = float(report.search_tolerance_pct([c.predicted], 10.0)[0])
+                tol = float(search_tolerance_pct([c.predicted], 10.0)[0])
                 dwell = result.time_between(c.predicted.rpm * (1 - tol / 100),
                                             c.predicted.rpm * (1 + tol / 100))
                 assert f'{dwell:.1f} s within' in reason
@@ -144,31 +155,20 @@ def test_implausible_af_pairing_is_flagged_with_the_numbers(written):
     matched = next(c for c in result.comparisons if c.status == 'matched')
     odd = replace(matched, predicted=replace(matched.predicted, amplification_factor=7.2),
                   measured=replace(matched.measured, amplification_factor=82.9))
-    flags = report.plausibility_flags(odd)
+    flags = plausibility_flags(odd)
     assert len(flags) == 1 and 'predicted AF 7.2 vs measured AF 82.9' in flags[0]
     fine = replace(odd, measured=replace(matched.measured, amplification_factor=9.0))
-    assert report.plausibility_flags(fine) == []
+    assert plausibility_flags(fine) == []
 
 
-@pytest.fixture
-def figures(monkeypatch):
-    """Catch the matplotlib figures the report functions make (instead of PNGs)."""
-    caught = []
-    monkeypatch.setattr(report, '_png', lambda fig: caught.append(fig) or 'png')
-    yield caught
-    for fig in caught:
-        report.plt.close(fig)
-
-
-def test_speed_timeline_is_cut_to_the_run_with_only_approached_criticals(written, figures):
+def test_speed_timeline_is_cut_to_the_run_with_only_approached_criticals(written):
     """x: the run's time; y: its speeds; one line per approached critical; range marked."""
     result, _, _ = written
-    approached = report.approached_criticals(result)
+    approached = approached_criticals(result)
     assert 0 < len(approached) < len(result.prediction.critical_speeds)
     for c in approached:
-        assert result.time_between(*report.margin_band_rpm(c.rpm, c.required_margin_pct)) > 0
-    report.speed_alarm_figure(result)
-    ax = figures[0].axes[0]
+        assert result.time_between(*margin_band_rpm(c.rpm, c.required_margin_pct)) > 0
+    ax = speed_alarm_figure(result).axes[0]
     assert ax.get_xlim() == pytest.approx((0.0, result.duration_s))
     low, high = result.measured_range_rpm
     assert ax.get_ylim()[1] <= 1.05 * max([high] + [c.rpm for c in approached])
@@ -180,12 +180,10 @@ def test_speed_timeline_is_cut_to_the_run_with_only_approached_criticals(written
     assert len(ax.patches) == 1 + len([c for c in short if c.predicted in approached])
 
 
-def test_image_plots_have_colour_bars_and_mask_speeds_not_run(written, figures):
+def test_image_plots_have_colour_bars_and_mask_speeds_not_run(written):
     """Cascade and order map: a colour bar with a unit per sensor, x cut to the data, masks."""
     result, _, _ = written
-    report.cascade_figure(result)
-    report.order_map_figure(result)
-    cascade, order_map = figures
+    cascade, order_map = cascade_figure(result), order_map_figure(result)
     n = len(result.channels)
     for fig in (cascade, order_map):
         bars = [ax for ax in fig.axes if ax.get_label() == '<colorbar>']
@@ -204,13 +202,24 @@ def test_image_plots_have_colour_bars_and_mask_speeds_not_run(written, figures):
             assert masked[centres > 1.2 * high].all() and not masked[inside].any()
 
 
-def test_bode_plots_share_one_speed_axis(written, figures):
+def test_bode_plots_share_one_speed_axis(written):
     """Every order's Bode plot spans the same speeds: the run's."""
     result, _, _ = written
-    for order in result.store.orders:
-        report.bode_figure(result, order)
-    limits = {fig.axes[0].get_xlim() for fig in figures}
+    limits = {bode_figure(result, order).axes[0].get_xlim() for order in result.store.orders}
     assert len(limits) == 1
+
+
+def test_figures_are_matplotlib_figures_outside_pyplot_one_image_each(written):
+    """draw_figures returns Figure objects no pyplot manager holds; the page embeds each once."""
+    result, _, outdir = written
+    figures = report.draw_figures(result)
+    assert list(figures) == ['speed', 'campbell', 'cascade',
+                             *[f'{o:g}x' for o in result.store.orders], 'polar', 'order_map']
+    drawn = [fig for fig in figures.values() if fig is not None]
+    assert drawn and all(isinstance(fig, Figure) and fig.canvas.manager is None
+                         for fig in drawn)
+    page = (outdir / 'report.html').read_text()
+    assert page.count('<img alt=') == len(drawn)
 
 
 def test_fill_gaps_takes_the_nearest_spectrum_and_masks_speeds_not_run():
@@ -218,7 +227,7 @@ def test_fill_gaps_takes_the_nearest_spectrum_and_masks_speeds_not_run():
     values = np.array([[1.0], [0.0], [0.0], [4.0], [0.0], [0.0]])
     occupied = np.array([True, False, False, True, False, False])
     covered = np.array([True, True, True, True, True, False])
-    out = report._fill_gaps(values, occupied, covered)
+    out = fill_gaps(values, occupied, covered)
     assert out[:5, 0].tolist() == [1.0, 1.0, 4.0, 4.0, 4.0] and out.mask[5, 0]
 
 
@@ -227,5 +236,5 @@ def test_polar_plot_leaves_out_noise_phase():
     rng = np.random.default_rng(1)
     smooth = np.exp(1j * np.linspace(0.0, math.pi, 50))
     noise = np.exp(1j * rng.uniform(-math.pi, math.pi, 50))
-    assert report.steady_phase(smooth, 30.0)[1:-1].all()
-    assert report.steady_phase(noise, 30.0).mean() < 0.15
+    assert steady_phase(smooth, 30.0)[1:-1].all()
+    assert steady_phase(noise, 30.0).mean() < 0.15

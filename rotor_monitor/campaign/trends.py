@@ -28,25 +28,26 @@ axis says so.
 import datetime as dt
 import html
 import json
+import logging
 import math
 import os
 from pathlib import Path
 from typing import Optional
 
 import matplotlib
-
-matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402 - the backend must be chosen first
-import numpy as np  # noqa: E402
-from rotor_model.errors import RotorModelError  # noqa: E402
-from rotor_monitor.campaign.catalog import open_catalog  # noqa: E402
-from rotor_monitor.campaign.catalog_schema import (  # noqa: E402
+from matplotlib.figure import Figure
+import numpy as np
+from rotor_model.errors import RotorModelError
+from rotor_monitor.campaign.catalog import Catalog, open_catalog
+from rotor_monitor.campaign.catalog_schema import (
     alarm_events,
     critical_comparisons,
     FAILED_STATUS,
     OK_STATUS,
 )
-from rotor_monitor.offline.report import _fmt, _png, _table, jsonable  # noqa: E402
+from rotor_monitor.offline.report_figures import png_base64
+from rotor_monitor.offline.report_html import format_cell, html_table
+from rotor_monitor.offline.report_json import jsonable
 
 NS = 1_000_000_000
 LEVELS = ('WARN', 'ERROR', 'STALE')
@@ -54,6 +55,8 @@ LEVEL_COLOURS = {'WARN': '#ffb300', 'ERROR': '#e53935', 'STALE': '#9e9e9e'}
 # A mode's drift counts only when its fitted change is this many standard errors.
 DRIFT_SIGMAS = 2.0
 MIN_RUNS = 3
+
+logger = logging.getLogger(__name__)
 
 
 def _run_axis(runs: list) -> tuple:
@@ -96,13 +99,18 @@ def _criticals(runs: list, comparisons: list, x: np.ndarray) -> list:
             'predicted_af': c['predicted_af'], 'measured_af': c['measured_af'],
             'error_pct': c['error_pct'], 'required_margin_pct': c['required_margin_pct'],
             'time_within_margin_s': c['time_within_margin_s'], 'status': c['status']})
-    out = []
+    out, never = [], []
     for key in sorted(groups):
         group = groups[key]
         group['points'].sort(key=lambda p: p['x'])
         group['measured_runs'] = sum(p['measured_rpm'] is not None for p in group['points'])
         if group['measured_runs']:
             out.append(group)
+        else:
+            never.append(f'{key[0]:g}x mode {key[1]}')
+    if never:
+        logger.info('%d predicted critical(s) measured in no run, left out of the trends: %s',
+                    len(never), ', '.join(never))
     return out
 
 
@@ -196,7 +204,7 @@ def calibration_suggestion(config_text: str, verdicts: list) -> Optional[dict]:
     return best
 
 
-def trends(catalog, rig: str = '', tolerance: float = 0.01) -> dict:
+def trends(catalog: Catalog, rig: str = '', tolerance: float = 0.01) -> dict:
     """
     Return the trend document of one rig's runs in ``catalog`` (a Catalog).
 
@@ -256,8 +264,8 @@ def trends(catalog, rig: str = '', tolerance: float = 0.01) -> dict:
         'data_hours': sum(r['duration_s'] or 0.0 for r in ok) / 3600.0})
 
 
-def critical_figure(doc: dict, critical: dict) -> str:
-    """Return the PNG of one critical: measured rpm vs run time with band, and AF."""
+def critical_figure(doc: dict, critical: dict) -> Figure:
+    """Return the figure of one critical: measured rpm vs run time with band, and AF."""
     pts = critical['points']
     x = np.array([p['x'] for p in pts])
     pred = np.array([p['predicted_rpm'] for p in pts])
@@ -265,7 +273,8 @@ def critical_figure(doc: dict, critical: dict) -> str:
     known = [p['required_margin_pct'] for p in pts if p['required_margin_pct'] is not None]
     margin = np.full(x.size, max(known, default=0.0) / 100.0)
     meas = np.array([np.nan if p['measured_rpm'] is None else p['measured_rpm'] for p in pts])
-    fig, (ax, af) = plt.subplots(1, 2, figsize=(11, 2.8), gridspec_kw={'width_ratios': [2, 1]})
+    fig = Figure(figsize=(11, 2.8))
+    ax, af = fig.subplots(1, 2, gridspec_kw={'width_ratios': [2, 1]})
     ax.fill_between(x, pred * (1 - margin), pred * (1 + margin), color='#ffcc80', alpha=0.5,
                     step='mid', label='required margin (API 684)')
     ax.plot(x, pred, '-', color='#e65100', drawstyle='steps-mid', label='predicted')
@@ -285,15 +294,16 @@ def critical_figure(doc: dict, critical: dict) -> str:
     af.set_ylabel('amplification factor')
     af.grid(alpha=0.3)
     fig.tight_layout()
-    return _png(fig)
+    return fig
 
 
-def runs_figure(doc: dict) -> str:
-    """Return the PNG of alarm events per run (stacked by level) and time inside margins."""
+def runs_figure(doc: dict) -> Figure:
+    """Return the figure of alarm events per run (stacked by level) and time inside margins."""
     runs = doc['runs']
     x = np.arange(len(runs))
     labels = [f'{r["x"]:g}' for r in runs]
-    fig, (ax, tm) = plt.subplots(2, 1, figsize=(11, 5), sharex=True)
+    fig = Figure(figsize=(11, 5))
+    ax, tm = fig.subplots(2, 1, sharex=True)
     bottom = np.zeros(len(runs))
     for level in LEVELS:
         n = np.array([r['alarm_counts'][level] for r in runs], float)
@@ -304,7 +314,7 @@ def runs_figure(doc: dict) -> str:
     ax.grid(alpha=0.3, axis='y')
     names = sorted({k for r in runs for k in r['time_within_margin_s']})
     bottom = np.zeros(len(runs))
-    colours = plt.cm.tab20(np.linspace(0, 1, max(len(names), 1)))
+    colours = matplotlib.colormaps['tab20'](np.linspace(0, 1, max(len(names), 1)))
     for name, colour in zip(names, colours):
         t = np.array([r['time_within_margin_s'].get(name) or 0.0 for r in runs])
         tm.bar(x, t, bottom=bottom, color=colour, label=name)
@@ -316,14 +326,16 @@ def runs_figure(doc: dict) -> str:
     if names:
         tm.legend(fontsize=7, ncol=2, loc='upper left', bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
-    return _png(fig)
+    return fig
 
 
-def drift_figure(doc: dict) -> str:
-    """Return the PNG of every measured mode's critical speed error against run time."""
-    fig, ax = plt.subplots(figsize=(11, 3.5))
+def drift_figure(doc: dict) -> Figure:
+    """Return the figure of every measured mode's critical speed error against run time."""
+    fig = Figure(figsize=(11, 3.5))
+    ax = fig.subplots()
     tol = doc['drift_tolerance_pct']
-    for mode, colour in zip(doc['modes'], plt.cm.tab10(np.arange(len(doc['modes'])) % 10)):
+    tab10 = matplotlib.colormaps['tab10']
+    for mode, colour in zip(doc['modes'], tab10(np.arange(len(doc['modes'])) % 10)):
         pts = [(p['x'], 100.0 * (p['measured_rpm'] / p['predicted_rpm'] - 1.0))
                for c in doc['criticals'] if c['mode_index'] == mode['mode_index']
                for p in c['points'] if p['measured_rpm'] is not None]
@@ -344,12 +356,12 @@ def drift_figure(doc: dict) -> str:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc='upper left', bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
-    return _png(fig)
+    return fig
 
 
 def render_html(doc: dict, figures: dict) -> str:
     """Return the self-contained trend page of ``doc`` with base64 PNG ``figures``."""
-    def img(name):
+    def img(name: str) -> str:
         return f'<img alt="{html.escape(name)}" src="data:image/png;base64,{figures[name]}">'
 
     parts = [f'<h1>Campaign trends: {html.escape(doc["rig"])}</h1>',
@@ -358,12 +370,12 @@ def render_html(doc: dict, figures: dict) -> str:
              f'<code>{html.escape(doc["catalog"])}</code>. Drift tolerance '
              f'{doc["drift_tolerance_pct"]:g} % of the predicted critical speed over the '
              'campaign.</p>', '<h2>Drift verdict per mode</h2>']
-    parts.append(_table(
+    parts.append(html_table(
         ['mode', 'family', 'orders', 'runs', 'mean error %', 'change over campaign %',
          '± std err %', 'verdict'],
         [[m['mode_index'], m['family'], ', '.join(f'{o:g}x' for o in m['orders']), m['runs'],
-          _fmt(m['mean_error_pct'], 2), _fmt(m['change_pct'], 2),
-          _fmt(m['change_stderr_pct'], 2), m['verdict']] for m in doc['modes']]))
+          format_cell(m['mean_error_pct'], 2), format_cell(m['change_pct'], 2),
+          format_cell(m['change_stderr_pct'], 2), m['verdict']] for m in doc['modes']]))
     cal = doc['calibration']
     if cal:
         parts.append(f'<p><b>A <code>rotor-model calibrate</code> over the campaign would move '
@@ -377,15 +389,15 @@ def render_html(doc: dict, figures: dict) -> str:
     parts.extend(img(f'critical_{i}') for i in range(len(doc['criticals'])))
     parts.append('<h2>Alarms and time inside margins per run</h2>' + img('runs'))
     parts.append('<h2>Runs and data quality</h2>')
-    parts.append(_table(
+    parts.append(html_table(
         [doc['x_label'].split(' (')[0], 'bag', 'duration s', 'speed range rpm', 'WARN',
          'ERROR', 'STALE', 'data-quality flags'],
-        [[f'{r["x"]:g}', os.path.basename(r['bag'].rstrip('/')), _fmt(r['duration_s']),
-          f'{_fmt(r["speed_range_rpm"][0], 0)}-{_fmt(r["speed_range_rpm"][1], 0)}',
+        [[f'{r["x"]:g}', os.path.basename(r['bag'].rstrip('/')), format_cell(r['duration_s']),
+          f'{format_cell(r["speed_range_rpm"][0], 0)}-{format_cell(r["speed_range_rpm"][1], 0)}',
           *[r['alarm_counts'][level] for level in LEVELS],
           '; '.join(r['quality_flags']) or 'none'] for r in doc['runs']]))
     if doc['failed']:
-        parts.append('<h2>Failed bags</h2>' + _table(
+        parts.append('<h2>Failed bags</h2>' + html_table(
             ['bag', 'error'], [[f['bag'], f['error']] for f in doc['failed']]))
     style = ('body{font-family:sans-serif;margin:2em;max-width:1300px}'
              'table{border-collapse:collapse;font-size:12px;margin:0.5em 0}'
@@ -396,15 +408,16 @@ def render_html(doc: dict, figures: dict) -> str:
             + '\n'.join(parts) + '</body></html>')
 
 
-def write_trends(catalog: str, out_dir: str, rig: str = '', tolerance: float = 0.01) -> list:
+def write_trends(catalog: str, out_dir: str, rig: str = '',
+                 tolerance: float = 0.01) -> list[str]:
     """Write trends.json and trends.html of a ``--catalog`` into ``out_dir``; return the paths."""
     with open_catalog(catalog) as opened:
         doc = trends(opened, rig, tolerance)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    figures = {'drift': drift_figure(doc), 'runs': runs_figure(doc)}
+    figures = {'drift': png_base64(drift_figure(doc)), 'runs': png_base64(runs_figure(doc))}
     for i, critical in enumerate(doc['criticals']):
-        figures[f'critical_{i}'] = critical_figure(doc, critical)
+        figures[f'critical_{i}'] = png_base64(critical_figure(doc, critical))
     paths = [out / 'trends.json', out / 'trends.html']
     for path, text in zip(paths, (json.dumps(doc, indent=1, allow_nan=False),
                                   render_html(doc, figures))):
