@@ -54,7 +54,9 @@ def test_dashboard_is_tabs_with_room_for_campbell_and_waterfalls():
         'Overview', 'Orders', 'Campbell', 'Waterfalls', 'Signals']
     overview, orders, campbell, waterfalls, signals = root.contents
     assert [type(v).__name__ for v in campbell.contents] == ['Spatial2DView', 'Spatial2DView']
-    assert [str(v.origin) for v in campbell.contents] == ['campbell', 'order_tracks']
+    # Views of the root: a view does not apply its origin's own transform (y up, square).
+    assert [(str(v.origin), str(v.contents)) for v in campbell.contents] == [
+        ('/', '+ /campbell/**'), ('/', '+ /order_tracks/**')]
     shares = list(campbell.column_shares)
     assert shares[0] > shares[1], 'the Campbell diagram gets the larger part of the width'
     assert waterfalls.kind.name.lower() == 'tabs'

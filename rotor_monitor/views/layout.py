@@ -82,11 +82,22 @@ def _campbell(channels, orders):
     # 2-D plots accumulate points over the whole run (up to the time cursor).
     history = rrb.VisibleTimeRange('stamp', start=rrb.TimeRangeBoundary.infinite(),
                                    end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))
+    # Only the latest operating point (one per order), not a trail of labelled dots.
+    now = rrb.VisibleTimeRanges([rrb.VisibleTimeRange(
+        'stamp', start=rrb.TimeRangeBoundary.cursor_relative(seconds=-0.5),
+        end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))])
     tracks = {f'/order_tracks/{channel}/{order}': rr.Points2D.from_fields(colors=[rgb])
               for channel in channels for order, _, rgb in orders}
+    # The origin is the root, not the plot's entity: a view does not apply its origin's own
+    # transform, and that transform (rerun_view._plot_root) is what turns y up and makes
+    # rpm against Hz square instead of a strip 6000 wide and 100 high.
     return rrb.Horizontal(
-        rrb.Spatial2DView(origin='campbell', name='Campbell (x rpm, y Hz)', time_ranges=history),
-        rrb.Spatial2DView(origin='order_tracks', time_ranges=history, overrides=tracks,
+        rrb.Spatial2DView(origin='/', contents='+ /campbell/**', name='Campbell (x rpm, y Hz)',
+                          time_ranges=history,
+                          overrides={'/campbell/operating_point': [rr.Points2D.from_fields(),
+                                                                   now]}),
+        rrb.Spatial2DView(origin='/', contents='+ /order_tracks/**', time_ranges=history,
+                          overrides=tracks,
                           name=titled('Order tracks, every sensor (x rpm, y mm/s peak)',
                                       orders)),
         column_shares=[3, 2], name='Campbell')

@@ -69,6 +69,9 @@ RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 WATERFALL_BINS = 512
 # Radius of an order-track point (negative: UI points, as rr.Radius.ui_points).
 TRACK_RADIUS = -1.5
+# Top of the Campbell plot over the highest predicted mode: order lines, measured peaks and
+# operating points above it are cut there, or the auto-fitted view would squash the modes.
+CAMPBELL_HEADROOM = 1.1
 
 
 @dataclass(frozen=True)
@@ -150,6 +153,7 @@ class RerunView:
         self._closing = False
         self._channels = ()
         self._orders = ()
+        self._campbell_top_hz = math.inf
         self._waterfall = {}
         self._speed_waterfall = {}
         self._tracks_scaled = False
@@ -339,7 +343,9 @@ class RerunView:
         speeds = np.asarray(camp.speeds_rpm, dtype=float)
         if speeds.size == 0:
             return
-        f_max = max((float(np.max(m.frequency_hz)) for m in camp.modes), default=100.0)
+        f_max = CAMPBELL_HEADROOM * max((float(np.max(m.frequency_hz)) for m in camp.modes),
+                                        default=100.0)
+        self._campbell_top_hz = f_max
         rpm_max = float(speeds[-1])
         self._plot_root('campbell', rpm_max, f_max)
         for m in camp.modes:
@@ -348,8 +354,9 @@ class RerunView:
                 labels=[f'mode {m.index} {m.family} {m.whirl}'], radii=rr.Radius.ui_points(1.5)),
                 static=True)
         for order in camp.orders:
-            self.rec.log(f'campbell/orders/{order:g}x', rr.LineStrips2D(
-                [[[0.0, 0.0], [rpm_max, order * rpm_max / 60.0]]], labels=[f'{order:g}x'],
+            rpm_end = min(rpm_max, f_max * 60.0 / order)
+            self.rec.log(f'campbell/orders/{order_name(order)}', rr.LineStrips2D(
+                [[[0.0, 0.0], [rpm_end, order * rpm_end / 60.0]]], labels=[order_name(order)],
                 colors=[[150, 150, 150]], radii=rr.Radius.ui_points(1.0)), static=True)
         cs = prediction.critical_speeds
         self.rec.log('campbell/critical_speeds', rr.Points2D(
@@ -380,10 +387,10 @@ class RerunView:
             self._log_orders(track, out.channels)
         for peaks in out.peaks[-1:]:
             self.rec.set_time('stamp', timestamp=_stamp(peaks.stamp_ns))
+            freqs = peaks.freqs_hz[peaks.freqs_hz <= self._campbell_top_hz]
             self.rec.log('campbell/measured_peaks', rr.Points2D(
-                np.column_stack([np.full(peaks.freqs_hz.size, peaks.speed_rpm),
-                                 peaks.freqs_hz]), colors=[[0, 120, 255]],
-                radii=rr.Radius.ui_points(2.0)))
+                np.column_stack([np.full(freqs.size, peaks.speed_rpm), freqs]),
+                colors=[[0, 120, 255]], radii=rr.Radius.ui_points(2.0)))
         self._log_events(out.events)
 
     def _log_waterfalls(self, name, row_db, out):
@@ -427,10 +434,11 @@ class RerunView:
         self.rec.set_time('stamp', timestamp=_stamp(track.stamp_ns))
         omega = track.speed_rpm / RPM_PER_RAD_S
         velocity = track.amplitude / (track.orders[:, None] * omega) * 1e3
+        shown = track.orders[track.orders * track.speed_rpm / 60.0 <= self._campbell_top_hz]
         self.rec.log('campbell/operating_point', rr.Points2D(
-            np.column_stack([np.full(track.orders.size, track.speed_rpm),
-                             track.orders * track.speed_rpm / 60.0]),
-            labels=[f'{o:g}x' for o in track.orders], colors=[[255, 0, 0]],
+            np.column_stack([np.full(shown.size, track.speed_rpm),
+                             shown * track.speed_rpm / 60.0]),
+            labels=[order_name(o) for o in shown], colors=[[255, 0, 0]],
             radii=rr.Radius.ui_points(5.0)))
         for i, name in enumerate(channels):
             for j, order in enumerate(track.orders):
