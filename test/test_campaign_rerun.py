@@ -44,6 +44,7 @@ def _series(path):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('column_rows', [7, 4096])
 def test_columns_hold_what_one_log_per_sample_held(tmp_path, monkeypatch, column_rows):
     """The same speed, levels, orders and tracks as per-sample logging, without a log per row."""

@@ -15,6 +15,7 @@ def _overhung(torsion_k):
     return build_model(load_config(overhung_doc(torsion_k)))
 
 
+@pytest.mark.slow
 def test_tracking_survives_a_crossing_and_criticals_hit_the_order_lines():
     model = _overhung(torsion_k=1.0e4)
     result = campbell(model, np.linspace(0, 9000, 46) / RPM, count=5)

@@ -36,6 +36,7 @@ def test_catalog_url_default_and_postgres(tmp_path, monkeypatch):
         catalog.make_engine('nonsense://h/db')
 
 
+@pytest.mark.slow
 def test_migrations_create_and_upgrade_cleanly(catalog_target):
     """A new catalog is at head with the module's schema; ``alembic upgrade head`` runs clean."""
     from alembic.autogenerate import compare_metadata

@@ -26,6 +26,7 @@ def test_modes_json(capsys):
     assert set(doc['modes'][1]) == keys
 
 
+@pytest.mark.slow
 def test_campbell_and_critical_speeds_agree(capsys, tmp_path):
     plot = tmp_path / 'campbell.png'
     doc = _json(capsys, ['campbell', EXAMPLE, '--speeds', '0:7500:41', '--json',
@@ -43,6 +44,7 @@ def test_campbell_and_critical_speeds_agree(capsys, tmp_path):
         assert c['rpm'] == pytest.approx(60 * c['frequency_hz'] / c['order'], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_bad_config_exits_2_without_traceback(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text(open(EXAMPLE).read().replace('outer_diameter: 50 mm', 'outer_diameter: 50 kg'))

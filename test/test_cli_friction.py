@@ -86,6 +86,7 @@ def test_top_level_help_lists_every_command_without_heavy_imports(prog, module):
     assert help_text and ' '.join(help_text.split()[:3]) in ' '.join(done.stdout.split())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('argv, statuses', [
     (['rotor_model.cli', 'modes', RIG, '--count', '40'], {141}),
     (['rotor_monitor.cli', 'simulate', '--profile', 'runup:1000:1100:0.5s', '--can-log',
@@ -158,6 +159,7 @@ def run_with_terminal_stderr(argv):
     return out, b''.join(chunks).decode(errors='replace')
 
 
+@pytest.mark.slow
 def test_frf_on_a_long_grid_shows_progress_on_a_terminal_only():
     """A terminal sees 'frf [###...] 5/5'; --quiet and a pipe see none; same numbers."""
     import json

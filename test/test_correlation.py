@@ -45,6 +45,7 @@ def elastic(model):
     return np.array([m.frequency_hz for m in modes(model, 0.0, 20) if not m.is_rigid])
 
 
+@pytest.mark.slow
 def test_correlation_finds_the_perturbation(case):
     """
     Every measured peak pairs with a model mode; errors equal the known perturbation.
@@ -110,6 +111,7 @@ def test_band_must_overlap(case):
         correlate(nominal, measured, gen.INPUT, list(gen.OUTPUTS), freq_range_hz=(500, 600))
 
 
+@pytest.mark.slow
 def test_correlate_cli_table_plot_and_calibration_peaks(case, tmp_path, capsys):
     """The CLI prints the table, writes the overlay PNG and the measured-peaks YAML."""
     gen, _, _, _, result = case
@@ -138,6 +140,7 @@ def test_correlate_cli_table_plot_and_calibration_peaks(case, tmp_path, capsys):
     assert len(scales) == 1 and scales.pop() == pytest.approx(gen.MOUNT_SCALE, rel=0.02)
 
 
+@pytest.mark.slow
 def test_overlay_plot_single_output(case, tmp_path):
     """The overlay plot also draws a single output."""
     gen, nominal, _, measured, _ = case

@@ -66,6 +66,7 @@ def _boundary(eps, side):
     return brentq(radius, centre, far, xtol=1e-8)
 
 
+@pytest.mark.slow
 def test_first_tongue_boundaries_match_perturbation_theory():
     """Transition curves δ = 1/4 ± ε/2 - ε²/8 + O(ε³) of x'' + (δ + ε cos t) x = 0."""
     eps = 0.1

@@ -200,6 +200,7 @@ def test_unbalance_response_uses_the_running_speed_system():
     np.testing.assert_allclose(x[0], direct, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_unbalance_peaks_agree_with_campbell_critical_speeds():
     """Overhung rotor: the 1X forward critical of the Campbell diagram, not the backward one."""
     model = build_model(load_config(overhung_rig()))

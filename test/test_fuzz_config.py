@@ -209,6 +209,7 @@ def folder(tmp_path_factory):
     return tmp_path_factory.mktemp('fuzz_config')
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(120)
 @given(rig=st.sampled_from(sorted(DOCUMENTS)), data=st.data(),
        action=st.sampled_from(['truncate', 'flip', 'insert', 'duplicate_line', 'nest']))

@@ -311,6 +311,7 @@ def test_unexpected_exceptions_are_not_hidden(monkeypatch):
         main(['validate', TINY])
 
 
+@pytest.mark.slow
 def test_validate_dev_zero_from_a_shell_exits_2_in_one_line():
     proc = subprocess.run([sys.executable, '-m', 'rotor_model.cli', 'validate', '/dev/zero'],
                           capture_output=True, text=True, timeout=60)

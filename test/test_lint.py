@@ -25,6 +25,7 @@ def test_flake8():
         + done.stderr[-2000:]
 
 
+@pytest.mark.slow
 @pytest.mark.linter
 def test_pep257():
     """Every public function, class and module has a conforming docstring."""

@@ -48,6 +48,7 @@ def test_short_shaft_2x_backward_critical_beyond_1_25_x_is_listed_as_a_violation
     assert '1.30 x the maximum operating speed 5500 rpm' in result.speed_range_note
 
 
+@pytest.mark.slow
 def test_without_operating_range_the_output_says_which_range_was_used(tmp_path, capsys):
     config = tmp_path / 'overhung.yaml'
     config.write_text(yaml.safe_dump(_overhung(operating_range=False)))
@@ -78,6 +79,7 @@ def test_crossings_are_refined_by_a_solve_at_the_crossing():
     assert abs(linear / exact - 1) > 5 * abs(refined / exact - 1)
 
 
+@pytest.mark.slow
 def test_secrl_first_forward_lateral_mode_loses_its_damping_near_6800_rpm(capsys):
     model = build_model(load_config(str(ROOT / 'config' / 'secrl_yasa.yaml')))
     result = campbell(model, np.linspace(0, 8000, 33) / RPM)
@@ -121,6 +123,7 @@ def test_the_tracked_count_never_splits_a_lateral_pair():
     assert [m.whirl for m in result.modes] == ['backward', 'forward']
 
 
+@pytest.mark.slow
 def test_campbell_legend_names_every_style_and_marker(tmp_path):
     model = build_model(load_config(str(ROOT / 'config' / 'example_rig.yaml')))
     result = campbell(model, np.linspace(0, 7500, 16) / RPM, count=10)
@@ -139,6 +142,7 @@ def test_model_node_prediction_uses_the_library_default_grid():
     assert prediction.campbell.speeds_rpm[-1] == pytest.approx(RANGE_FACTOR * 8000)
 
 
+@pytest.mark.slow
 def test_example_rig_keeps_both_planes_of_its_anisotropic_lateral_pair():
     """The 264.6 Hz mode's other plane is 274.9 Hz, not its neighbour: both are tracked."""
     model = build_model(load_config(str(ROOT / 'config' / 'example_rig.yaml')))

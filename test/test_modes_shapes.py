@@ -3,6 +3,7 @@ import json
 import pathlib
 
 import numpy as np
+import pytest
 from rotor_model.assembly import build_model
 from rotor_model.cli import main
 from rotor_model.commands.shapes import select_modes
@@ -27,6 +28,7 @@ def test_four_distinct_lateral_shapes_as_json_without_a_plot(capsys):
     assert len(indices) == len(set(indices))
 
 
+@pytest.mark.slow
 def test_a_pair_is_one_row_with_both_planes_drawn(tmp_path):
     model = build_model(load_config(SECRL))
     groups = select_modes(model, 0.0, 8, 'lateral')

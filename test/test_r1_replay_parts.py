@@ -58,3 +58,30 @@ def test_a_failed_replay_is_logged_and_shown_once_on_stderr(tmp_path, monkeypatc
         [logging.ERROR]
     assert not logging.getLogger('rotor_monitor.offline').handlers
     assert not out.exists()
+
+
+def test_a_rig_is_solved_once_per_content(monkeypatch):
+    """A campaign worker solves each rig once: same content reused, any change solved again."""
+    from rotor_model.config import load_config
+    import rotor_monitor.offline.replay as replay_module
+    solved = []
+
+    def fake_solve(rig, n_modes):
+        solved.append((rig.rig, n_modes))
+        return object()
+    monkeypatch.setattr(replay_module, 'compute_prediction', fake_solve)
+    monkeypatch.setattr(replay_module, 'as_received', lambda prediction: prediction)
+    monkeypatch.setattr(replay_module, '_PREDICTIONS', {})
+    rig = load_config(os.path.join(ROOT, 'config', 'example_rig.yaml'))
+    first = replay_module.prediction_for(rig, 16)
+    assert replay_module.prediction_for(load_config(os.path.join(
+        ROOT, 'config', 'example_rig.yaml')), 16) is first
+    assert len(solved) == 1
+    stiffer = rig.model_copy(deep=True)
+    stiffer.bearings[0].kyy *= 1.01
+    assert replay_module.prediction_for(stiffer, 16) is not first
+    assert replay_module.prediction_for(rig, 8) is not first
+    assert len(solved) == 3
+    for n in range(replay_module.PREDICTIONS_KEPT + 2):  # bounded: the oldest go first
+        replay_module.prediction_for(rig, 20 + n)
+    assert len(replay_module._PREDICTIONS) == replay_module.PREDICTIONS_KEPT

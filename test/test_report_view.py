@@ -94,6 +94,7 @@ def test_page_in_chromium_opens_with_the_summary_and_no_console_error(written, t
     assert png_size(shot) == (1400, 2400) and os.path.getsize(shot) > 50_000
 
 
+@pytest.mark.slow
 def test_summary_numbers_come_from_the_data(written):
     """Worst level, model agreement and the criticals short of margin are the result's own."""
     result, doc, outdir = written
@@ -114,6 +115,7 @@ def test_summary_numbers_come_from_the_data(written):
     assert saved['headline']['worst_vibration']['sensor'] == head['worst_vibration']['sensor']
 
 
+@pytest.mark.slow
 def test_page_has_human_times_readable_counters_and_explained_zones(written):
     """No raw ns epoch, no JSON dump of the counters, ISO start time, zone D / x2 explained."""
     result, doc, outdir = written
@@ -127,6 +129,7 @@ def test_page_has_human_times_readable_counters_and_explained_zones(written):
     assert run_clock(125.04) == '2:05.0' and run_clock(None) == '-'
 
 
+@pytest.mark.slow
 def test_every_critical_not_observed_has_a_reason_from_the_data(written):
     """'not reached' names the covered range; 'not observed' says how long the run dwelt there."""
     result, doc, _ = written
@@ -149,6 +152,7 @@ def test_every_critical_not_observed_has_a_reason_from_the_data(written):
                 assert f'{dwell:.1f} s within' in reason
 
 
+@pytest.mark.slow
 def test_implausible_af_pairing_is_flagged_with_the_numbers(written):
     """A pairing of predicted AF 7.2 with measured AF 82.9 is flagged; a plausible one is not."""
     result, _, _ = written
@@ -161,6 +165,7 @@ def test_implausible_af_pairing_is_flagged_with_the_numbers(written):
     assert plausibility_flags(fine) == []
 
 
+@pytest.mark.slow
 def test_speed_timeline_is_cut_to_the_run_with_only_approached_criticals(written):
     """x: the run's time; y: its speeds; one line per approached critical; range marked."""
     result, _, _ = written
@@ -180,6 +185,7 @@ def test_speed_timeline_is_cut_to_the_run_with_only_approached_criticals(written
     assert len(ax.patches) == 1 + len([c for c in short if c.predicted in approached])
 
 
+@pytest.mark.slow
 def test_image_plots_have_colour_bars_and_mask_speeds_not_run(written):
     """Cascade and order map: a colour bar with a unit per sensor, x cut to the data, masks."""
     result, _, _ = written
@@ -202,6 +208,7 @@ def test_image_plots_have_colour_bars_and_mask_speeds_not_run(written):
             assert masked[centres > 1.2 * high].all() and not masked[inside].any()
 
 
+@pytest.mark.slow
 def test_bode_plots_share_one_speed_axis(written):
     """Every order's Bode plot spans the same speeds: the run's."""
     result, _, _ = written
@@ -209,6 +216,7 @@ def test_bode_plots_share_one_speed_axis(written):
     assert len(limits) == 1
 
 
+@pytest.mark.slow
 def test_figures_are_matplotlib_figures_outside_pyplot_one_image_each(written):
     """draw_figures returns Figure objects no pyplot manager holds; the page embeds each once."""
     result, _, outdir = written

@@ -105,6 +105,7 @@ def _campbell(path):
     return model, campbell(model, np.linspace(0.0, 1.25 * op.max, 15), count=14)
 
 
+@pytest.mark.slow
 def test_secrl_long_shaft_whirl_split_and_criticals_in_range():
     """Heavy multilayer shaft: lateral forward/backward split > 5 %, a 1X critical in range."""
     model, result = _campbell(SECRL)
@@ -121,6 +122,7 @@ def test_secrl_long_shaft_whirl_split_and_criticals_in_range():
     assert inside
 
 
+@pytest.mark.slow
 def test_secrl_short_shaft_moves_lateral_criticals_out_of_range():
     """Short light shaft: no lateral critical of any order in the operating range, margin kept."""
     model, result = _campbell(SECRL_SHORT)

@@ -11,6 +11,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 from rotor_monitor.records import SpeedSample, VibrationBlock
 from rotor_monitor.ros.bag_writer import BagRecorder
 from rotor_monitor.shipped import config_path
@@ -55,6 +56,7 @@ def run_blocked(body, *args):
                           timeout=300)
 
 
+@pytest.mark.slow
 def test_offline_modules_import_without_ros():
     """Every offline module imports with rclpy and the message packages refused."""
     done = run_blocked("""
@@ -70,6 +72,7 @@ def test_offline_modules_import_without_ros():
     assert f'imported {len(OFFLINE_MODULES)}' in done.stdout
 
 
+@pytest.mark.slow
 def test_a_small_replay_runs_without_ros(tmp_path):
     """A bag written here (with ROS) replays into a report in a child without ROS."""
     fs, block, seconds = 2048.0, 1024, 12.0

@@ -74,6 +74,7 @@ def assert_matches_ross(case, ours, whirl, family):
                     f'{case_id(case)} mode {n}: ROSS {ross_whirl}, ours {our_family} {our_whirl}'
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('case', reference_cases(), ids=case_id)
 def test_against_stored_ross_reference(case):
     """Our core matches ROSS's stored frequencies within 0.5 %, whirl included."""

@@ -134,6 +134,7 @@ def cli(argv):
     return args.func(args)
 
 
+@pytest.mark.slow
 def test_cli_writes_a_can_log_and_a_bag_the_sources_read(tmp_path, capsys):
     """The simulate --can-log and --bag options write files the ingest sources replay."""
     common = ['--config', EXAMPLE, '--profile', 'runup:1000:1500:2s', '--sample-rate', '2048']

@@ -151,6 +151,7 @@ def test_calibration_recovers_known_stiffness_scales():
     assert max(abs(r['before_error_pct']) for r in result.rows) > 3.0
 
 
+@pytest.mark.slow
 def test_cli_sweep_shapes_calibrate(tmp_path, capsys):
     """The three subcommands run on a config file and honour their output contracts."""
     config = tmp_path / 'toy.yaml'

@@ -135,6 +135,7 @@ def test_paths_move_together_as_a_list_or_a_pattern():
         assert s.normalised == pytest.approx(0.5, abs=1e-6)
 
 
+@pytest.mark.slow
 def test_cli_sweep_numbers_from_one_and_overlays(tmp_path, capsys):
     """Modes from 1 in text and JSON; FRF overlay peaks sit on the tracked frequencies."""
     config = tmp_path / 'shaft.yaml'

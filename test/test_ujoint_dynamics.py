@@ -228,6 +228,7 @@ def test_torsional_criticals_are_the_torsion_eigenfrequencies():
         assert c['rpm'] == pytest.approx(60.0 * c['frequency_hz'] / c['order'])
 
 
+@pytest.mark.slow
 def test_stability_map_finds_the_principal_region():
     """On a speed grid across Ω_0 = ω_t the unstable range appears at 30° and not at 0°."""
     model, basis, _ = parametric_model()
@@ -262,6 +263,7 @@ def _run_cli(argv, capsys):
     return code, out.out, out.err
 
 
+@pytest.mark.slow
 def test_cli_ujoint_json_contract(tmp_path, capsys):
     """``rotor-model ujoint --json`` follows the segments/harmonics contract of the issue."""
     path = tmp_path / 'rig.yaml'
@@ -281,6 +283,7 @@ def test_cli_ujoint_json_contract(tmp_path, capsys):
     assert (tmp_path / 'uj.png').stat().st_size > 10000
 
 
+@pytest.mark.slow
 def test_cli_ujoint_stability_reports_range(tmp_path, capsys):
     """``rotor-model ujoint-stability`` lists the principal unstable range of the rig."""
     cfg = copy.deepcopy(SMALL)

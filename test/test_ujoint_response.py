@@ -73,6 +73,7 @@ def _amplitudes(doc):
             for r in doc['response']}
 
 
+@pytest.mark.slow
 def test_cli_response_equals_library_on_smearf(capsys):
     """The command's spindle rx 2X at 2100 rpm is the library's (it printed 0 before)."""
     doc = _cli_json(['ujoint', str(SMEARF), '--speed', '2100', '--json',

@@ -28,6 +28,7 @@ def run_on_terminal(monkeypatch, capsys, argv):
     return status, capsys.readouterr().out, err.getvalue()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('command', ['campbell', 'critical-speeds'])
 def test_quiet_silences_the_progress_bar_and_changes_no_number(monkeypatch, capsys, command):
     """A terminal sees 'campbell [#...] 5/5'; with --quiet nothing; the JSON is the same."""

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from typing import get_args
 
+import pytest
 from rotor_model.results import FAMILIES, Family, Whirl, WHIRLS
 from rotor_monitor.records import AlarmLevel, ERROR, LEVEL_NAMES, OK, STALE, WARN
 
@@ -38,6 +39,7 @@ def test_families_and_whirls_come_from_the_literal_types():
     assert WHIRLS == get_args(Whirl) == ('forward', 'backward', 'none')
 
 
+@pytest.mark.slow
 def test_importing_the_plot_modules_keeps_the_callers_backend():
     """rotor_model.plots / shape_plot leave matplotlib's backend as the importer chose it."""
     code = ('import matplotlib; matplotlib.use("svg"); '
