@@ -164,9 +164,12 @@ class CriticalSpeedMonitor:
         """STALE without recent speed, else ERROR after a dwell, WARN inside a margin, OK."""
         if self._stale:
             return STALE
-        if any(stay.tripped for stay in self._stays.values()):
-            return ERROR
-        return WARN if self._stays else OK
+        if not self._stays:
+            return OK
+        for stay in self._stays.values():
+            if stay.tripped:
+                return ERROR
+        return WARN
 
     def update(self, stamp_ns: int, rpm: float) -> list[AlarmEvent]:
         """Advance with one plausible speed; return the AlarmEvent list of this step."""
@@ -229,7 +232,7 @@ class CriticalSpeedMonitor:
                            bisect.bisect_right(self._sorted_rpm, high)]
         if not self._stays:
             return sorted(near)
-        return sorted(self._stays.keys() | set(near))
+        return sorted(self._stays.keys() | near)
 
     def _outside(self, index: int, stamp_ns: int, rpm: float, offset_pct: float,
                  was_stale: bool) -> list[AlarmEvent]:
