@@ -78,7 +78,7 @@ def test_a_rig_is_solved_once_per_content(monkeypatch):
         ROOT, 'config', 'example_rig.yaml')), 16) is first
     assert len(solved) == 1
     stiffer = rig.model_copy(deep=True)
-    stiffer.bearings[0].kyy *= 1.01
+    stiffer.bearings[0].k.yy *= 1.01
     assert replay_module.prediction_for(stiffer, 16) is not first
     assert replay_module.prediction_for(rig, 8) is not first
     assert len(solved) == 3

@@ -40,6 +40,7 @@ is logged to ``logging.getLogger('rotor_monitor.offline...')``; the
 """
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+import hashlib
 import logging
 import math
 import os
@@ -92,6 +93,26 @@ log = logging.getLogger(__name__)
 
 # The files a replay writes into its report folder (the folder is replaced as a whole).
 REPORT_FILES = ('report.html', 'summary.json', 'replay.rrd')
+# Predictions kept by prediction_for: (rig config sha256, n_modes) -> Prediction.
+PREDICTIONS_KEPT = 4
+_PREDICTIONS: dict[tuple[str, int], Prediction] = {}
+
+
+def prediction_for(rig: RigConfig, n_modes: int) -> Prediction:
+    """
+    Return the Prediction of ``rig`` (``n_modes`` modes) as the comparator node receives it.
+
+    Solved once per rig content in a process (a campaign worker replays many
+    bags of one rig; the solve costs seconds): kept by the sha256 of the
+    config's JSON, so any change to the rig is a new solve. At most
+    PREDICTIONS_KEPT are kept, the oldest dropped first.
+    """
+    key = (hashlib.sha256(rig.model_dump_json().encode()).hexdigest(), int(n_modes))
+    if key not in _PREDICTIONS:
+        while len(_PREDICTIONS) >= PREDICTIONS_KEPT:
+            _PREDICTIONS.pop(next(iter(_PREDICTIONS)))
+        _PREDICTIONS[key] = as_received(compute_prediction(rig, n_modes=n_modes))
+    return _PREDICTIONS[key]
 
 
 def _gate(settings: ReplaySettings, max_rpm: float) -> InputGate:
@@ -140,7 +161,7 @@ def replay(bag: str | Path, rig_config: str | Path | dict | RigConfig,
     # A recording with nothing usable fails in one line before the prediction is computed.
     probe_recording(recording_pump(RecordingOpener(bag, settings), codec,
                                    _gate(settings, math.inf), None, None))
-    prediction = as_received(compute_prediction(rig, n_modes=settings.n_modes))
+    prediction = prediction_for(rig, settings.n_modes)
     provenance = _provenance(bag, rig_config, rig, dbc)
     orders = OrderReplay(prediction, settings)
     order_error = ''
