@@ -6,8 +6,8 @@ The contract they follow (fields, units, legacy formats) is written in
 :mod:`rotor_monitor.ros.prediction_encoding`. Encoders build rclpy messages
 (rosbags' classes of the same types without ROS); decoders read rclpy and
 rosbags-deserialised messages alike and raise MessageFormatError naming the
-topic and field. The helpers below the codecs (categorical codes, stamps)
-are shared with prediction_encoding.
+topic and field. The helpers before the codecs (stamps, categorical codes,
+finite numbers) are shared with prediction_encoding.
 """
 from __future__ import annotations
 
