@@ -30,7 +30,7 @@ import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rotor_model.results import CampbellResult, CriticalSpeed, TrackedMode  # noqa: E402
-from rotor_monitor import messages  # noqa: E402
+from rotor_monitor.ros import messages  # noqa: E402
 from rotor_monitor.analysis.comparator import Comparator  # noqa: E402
 from rotor_monitor.analysis.dsp import segment_spectra, SpectrumConfig  # noqa: E402
 from rotor_monitor.records import Prediction, SpeedSample, VibrationBlock  # noqa: E402

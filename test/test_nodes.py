@@ -288,7 +288,7 @@ def test_rotor_monitor_up_rejects_a_bad_config_without_traceback(capsys, tmp_pat
 def test_node_refuses_a_bad_parameter_with_one_line(dds_env, script, argument):
     """A refused start-up parameter prints its reason and exits 2, no traceback."""
     proc = subprocess.run(
-        [sys.executable, '-c', f'import sys; from rotor_monitor.{script} import main; '
+        [sys.executable, '-c', f'import sys; from rotor_monitor.ros.{script} import main; '
          'sys.exit(main())', '--ros-args', '-p', argument],
         cwd=ROOT, env=dict(os.environ), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
