@@ -37,8 +37,9 @@ def plot_campbell(result, path, title: str = '') -> None:
     for order in result.orders:
         ax.plot(rpm, order * rpm / 60.0, color='black', lw=0.8, alpha=0.6)
         x_end = min(rpm[-1], top * 60.0 / order)
+        # Right-aligned above the line's end, inside the axes: never under the legend.
         ax.annotate(f'{order:g}X', (x_end, order * x_end / 60.0), fontsize=8,
-                    xytext=(2, 2), textcoords='offset points')
+                    xytext=(-2, 2), textcoords='offset points', ha='right', va='bottom')
     low, high = result.operating_range_rpm
     ax.axvspan(low, high, color='gold', alpha=0.15)
     for c in result.critical_speeds:
