@@ -205,7 +205,7 @@ class CriticalSpeedMonitor:
                 events.extend(self._outside(i, stamp_ns, rpm, offset_pct, was_stale))
             elif abs(offset_pct) <= band.margin_pct + cfg.hysteresis_pct:
                 stay.outside_since_ns = None
-                if steady and last_ns is not None:
+                if steady and last_ns is not None:  # always set: a stay began at an earlier sample
                     stay.steady_ns += stamp_ns - last_ns
                 if not stay.tripped and (stay.steady_ns >= self._dwell_ns or
                                          stamp_ns - stay.entry_ns >= self._max_inside_ns):
