@@ -47,8 +47,10 @@ def test_unperturbed_run_matches_its_own_model(tmp_path):
     assert all(c.predicted.order == c.measured.order for c in matched)
     assert result.unpaired == [], [(m.order, m.rpm, m.unmatched_reason)
                                    for m in result.unpaired]
-    # The resonances above the old 5000 rpm grid are explained by criticals there.
-    assert sum(c.measured.rpm > 5000.0 for c in matched) >= 2
+    # Resonances above the old 5000 rpm grid are explained by criticals there (on the disc-
+    # coupling rig one is observable: 1.5x of the crank/hub tilt mode at 5270 rpm; the 1.5x
+    # crossings of the 130.7 Hz shaft pair have AF 530-1600, a half-power band of 3-10 rpm).
+    assert sum(c.measured.rpm > 5000.0 for c in matched) >= 1
 
 
 @pytest.mark.slow
