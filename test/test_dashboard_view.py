@@ -112,7 +112,7 @@ def test_every_multi_series_plot_names_the_colour_it_gives_each_series():
     expected = {
         'Overall velocity RMS (mm/s)': {f'/overall/{c}/velocity_rms_mm_s': c for c in CHANNELS},
         'Latest spectrum (m/s^2 peak vs Hz)': {f'/spectrum/{c}': c for c in CHANNELS},
-        'Order tracks, every sensor (x rpm, y mm/s peak)': {
+        'Order tracks (x rpm, y mm/s peak)': {
             f'/order_tracks/{c}/{o:g}x': f'{o:g}x' for c in CHANNELS for o in ORDERS},
         **{f'{c}: order amplitudes (mm/s peak)': {f'/orders/{c}/{o:g}x': f'{o:g}x'
                                                   for o in ORDERS} for c in CHANNELS},

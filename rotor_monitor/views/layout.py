@@ -98,8 +98,7 @@ def _campbell(channels, orders):
                                                                    now]}),
         rrb.Spatial2DView(origin='/', contents='+ /order_tracks/**', time_ranges=history,
                           overrides=tracks,
-                          name=titled('Order tracks, every sensor (x rpm, y mm/s peak)',
-                                      orders)),
+                          name=titled('Order tracks (x rpm, y mm/s peak)', orders)),
         column_shares=[3, 2], name='Campbell')
 
 
