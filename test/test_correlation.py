@@ -71,6 +71,7 @@ def test_correlation_finds_the_perturbation(case):
     assert 0.6 < shaft.error_pct < 1.3
 
 
+@pytest.mark.slow
 def test_true_model_correlates_to_noise_level(case):
     """Against the true rig: frequency errors < 0.6 % and FRAC > 0.99; nominal FRAC lower."""
     gen, _, true, measured, nominal_result = case
@@ -81,6 +82,7 @@ def test_true_model_correlates_to_noise_level(case):
         assert nominal_result.frac[name] < result.frac[name] - 0.05
 
 
+@pytest.mark.slow
 def test_csv_file_gives_the_same_data_and_modes(case):
     """The CSV copy of pb_y holds the UFF record's data and pairs the same model modes."""
     gen, nominal, _, measured, result = case
@@ -104,6 +106,7 @@ def test_frac_closed_forms():
         frac(h, np.zeros_like(h))
 
 
+@pytest.mark.slow
 def test_band_must_overlap(case):
     """A band outside the measured grid is an error naming both ranges."""
     gen, nominal, _, measured, _ = case

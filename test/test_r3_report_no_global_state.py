@@ -11,6 +11,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -23,6 +25,7 @@ def run_fresh(code: str) -> str:
     return done.stdout.strip().splitlines()[-1]
 
 
+@pytest.mark.slow
 def test_importing_the_report_and_trends_keeps_the_callers_backend():
     """No matplotlib.use at import: a caller's backend survives, pyplot stays unloaded."""
     out = run_fresh("""
@@ -36,6 +39,7 @@ def test_importing_the_report_and_trends_keeps_the_callers_backend():
     assert out == 'svg False'
 
 
+@pytest.mark.slow
 def test_trend_figures_are_drawn_without_pyplot_and_become_pngs():
     """drift/runs/critical figures: Figure objects with no pyplot manager, valid PNGs."""
     out = run_fresh("""
