@@ -13,14 +13,15 @@ MAX_MARGIN_ABOVE_PCT = 26.0   # ... above (or inside) it
 UNDAMPED = 1e-9    # |ζ| below this is numerically zero: an undamped mode
 
 
-def amplification_factor(damping_ratio):
+def amplification_factor(damping_ratio: float) -> float:
     """Amplification factor AF ≈ 1/(2ζ) of a mode (half-power); inf when undamped or unstable."""
     if damping_ratio <= UNDAMPED:
         return math.inf
     return 1.0 / (2.0 * damping_ratio)
 
 
-def required_margin_pct(af, critical_rpm, op_min_rpm, op_max_rpm):
+def required_margin_pct(af: float, critical_rpm: float, op_min_rpm: float,
+                        op_max_rpm: float) -> float:
     """
     Return the API 617 required separation margin (%) of a critical at ``critical_rpm``.
 
@@ -36,7 +37,7 @@ def required_margin_pct(af, critical_rpm, op_min_rpm, op_max_rpm):
     return min(MAX_MARGIN_ABOVE_PCT, 10.0 + growth)
 
 
-def actual_margin_pct(critical_rpm, op_min_rpm, op_max_rpm):
+def actual_margin_pct(critical_rpm: float, op_min_rpm: float, op_max_rpm: float) -> float:
     """Actual separation margin (%) of ``critical_rpm`` from [op_min, op_max]; < 0 inside."""
     if critical_rpm < op_min_rpm:
         return 100.0 * (op_min_rpm - critical_rpm) / op_min_rpm

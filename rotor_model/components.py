@@ -18,7 +18,7 @@ i.e. directions [y, rz, z, ry, x, rx]; a coupling's 12x12 is over
 """
 from dataclasses import dataclass
 import math
-from typing import Optional, TYPE_CHECKING
+from typing import Any, Mapping, Optional, TYPE_CHECKING, Union
 
 import numpy as np
 from rotor_model.errors import RotorModelError
@@ -26,7 +26,10 @@ from rotor_model.units import parse_quantity
 from scipy.optimize import brentq
 
 if TYPE_CHECKING:   # annotations only: config does not import this module's users
-    from rotor_model.config import RigConfig
+    from rotor_model.config import Coupling, Material, Mount, RigConfig
+
+    # A part as config holds it, or as the raw mapping of a YAML document.
+    Part = Union[Coupling, Mount, Mapping[str, Any]]
 
 DIRECTIONS = ('y', 'rz', 'z', 'ry', 'x', 'rx')
 STIFFNESS_UNITS = {
@@ -69,7 +72,7 @@ class AxisymmetricStiffness:
     axial: float
     radial_angular: float = 0.0
 
-    def matrix(self):
+    def matrix(self) -> np.ndarray:
         """
         Return the 6x6 element stiffness in [v, θz, w, θy, u, φ] (eq. 10-a layout).
 
@@ -81,7 +84,7 @@ class AxisymmetricStiffness:
         k[2, 3] = k[3, 2] = self.radial_angular
         return k
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, float]:
         """Return the terms as a name -> SI value dict."""
         terms = {'torsional': self.torsional, 'radial': self.radial,
                  'angular': self.angular, 'axial': self.axial}
@@ -101,7 +104,8 @@ def _check_annulus(part, outer_radius, inner_radius, length, allow_solid=False):
             f'outer_radius {outer_radius:g} m')
 
 
-def bushing_radial_stiffness(E, outer_radius, inner_radius, length, part='bushing', equation='8'):
+def bushing_radial_stiffness(E: float, outer_radius: float, inner_radius: float, length: float,
+                             part: str = 'bushing', equation: str = '8') -> float:
     """
     Radial stiffness k_r (N/m) of a bonded rubber bushing, eqs. 8 and 9-a.
 
@@ -152,7 +156,8 @@ def _bushing_radial(E: float, G: float, outer_radius: float, inner_radius: float
     return bushing_radial_stiffness(E, outer_radius, inner_radius, length, part, equation)
 
 
-def cylindrical_bushing_axial_stiffness(G, outer_radius, inner_radius, length):
+def cylindrical_bushing_axial_stiffness(G: float, outer_radius: float, inner_radius: float,
+                                        length: float) -> float:
     """
     Axial (shear) stiffness k_a (N/m) of a bonded rubber bushing, eq. 9-b.
 
@@ -195,7 +200,8 @@ def torsional_isolator_stiffness(E: float, G: float, outer_radius: float, inner_
     return AxisymmetricStiffness(torsional, radial, radial * length ** 2 / 12.0, axial)
 
 
-def flex_disk_stiffness(E, outer_radius, inner_radius, thickness, part='flex disk'):
+def flex_disk_stiffness(E: float, outer_radius: float, inner_radius: float, thickness: float,
+                        part: str = 'flex disk') -> AxisymmetricStiffness:
     """
     Flex-disk / giubo coupling (fig. 10), eqs. 7-a and 7-b.
 
@@ -235,8 +241,10 @@ def cylindrical_bushing_stiffness(E: float, G: float, outer_radius: float, inner
     return AxisymmetricStiffness(torsional, radial, radial * length ** 2 / 12.0, axial)
 
 
-def sandwich_stud_stiffness(E, G, area, second_moment, polar_moment, length,
-                            shear_form_factor=SOLID_CIRCLE_SHEAR_FORM_FACTOR):
+def sandwich_stud_stiffness(E: float, G: float, area: float, second_moment: float,
+                            polar_moment: float, length: float,
+                            shear_form_factor: float = SOLID_CIRCLE_SHEAR_FORM_FACTOR
+                            ) -> AxisymmetricStiffness:
     """
     Vibration-dampening sandwich stud mount (fig. 12), eqs. 10-a/b/c.
 
@@ -259,7 +267,8 @@ def sandwich_stud_stiffness(E, G, area, second_moment, polar_moment, length,
         radial_angular=1.0 / (length ** 2 / (6.0 * ei) + 2.0 * f_s / ga))
 
 
-def gear_mesh_matrix(mesh_stiffness, base_radius, ratio, internal=False):
+def gear_mesh_matrix(mesh_stiffness: float, base_radius: float, ratio: float,
+                     internal: bool = False) -> np.ndarray:
     """
     Torsional stiffness coupling two shafts through a gear mesh, 2x2 over [φ_a, φ_b].
 
@@ -273,7 +282,7 @@ def gear_mesh_matrix(mesh_stiffness, base_radius, ratio, internal=False):
     return k_a * np.array([[1.0, s * ratio], [s * ratio, ratio ** 2]])
 
 
-def gear_speed_ratio(ratio, internal=False):
+def gear_speed_ratio(ratio: float, internal: bool = False) -> float:
     """Speed of the driven shaft b per unit speed of shaft a (negative: counter-rotating)."""
     return (1.0 if internal else -1.0) / ratio
 
@@ -299,7 +308,7 @@ def _axis_rotation(axis, part):
 _NODE_FROM_XYZ = np.array([1, 5, 2, 4, 0, 3])
 
 
-def rotate_to_rig(k_local, axis, part='mount'):
+def rotate_to_rig(k_local: np.ndarray, axis: str, part: str = 'mount') -> np.ndarray:
     """
     Rotate a 6x6 element stiffness from its own axis to the rig frame.
 
@@ -412,7 +421,8 @@ def _parse_table_entry(value, unit, path):
     return stiffness
 
 
-def parse_geometry(model, geometry, path):
+def parse_geometry(model: ComponentModel, geometry: Optional[Mapping[str, Any]],
+                   path: str) -> dict[str, Any]:
     """
     Parse a part's raw ``geometry`` mapping against ``model.keys``.
 
@@ -520,7 +530,8 @@ def _six_by_six(model, g, material, path):
     return _axisymmetric(model, g, material, path).matrix()
 
 
-def coupling_matrix(coupling_cfg, materials, path=None):
+def coupling_matrix(coupling_cfg: 'Part', materials: Mapping[str, 'Material'],
+                    path: Optional[str] = None) -> np.ndarray:
     """
     Stiffness (12, 12) of a geometry-model coupling over [node_a 6 DOF, node_b 6 DOF].
 
@@ -544,7 +555,8 @@ def coupling_matrix(coupling_cfg, materials, path=None):
     return np.block([[k, -k], [-k, k]])
 
 
-def mount_matrix(mount_cfg, materials, path=None):
+def mount_matrix(mount_cfg: 'Part', materials: Mapping[str, 'Material'],
+                 path: Optional[str] = None) -> np.ndarray:
     """
     Stiffness (6, 6) of a geometry-model mount at its body point, other end grounded.
 
@@ -558,7 +570,8 @@ def mount_matrix(mount_cfg, materials, path=None):
     return rotate_to_rig(k, g['axis'], path)
 
 
-def derived_stiffness(part_cfg, materials, path=None):
+def derived_stiffness(part_cfg: 'Part', materials: Mapping[str, 'Material'],
+                      path: Optional[str] = None) -> dict[str, float]:
     """
     Stiffness terms a geometry model derived, name -> SI float, for ``rotor-model validate``.
 
@@ -583,7 +596,7 @@ def derived_stiffness(part_cfg, materials, path=None):
     return _axisymmetric(model, g, material, path).as_dict()
 
 
-def part_stiffness_rows(config):
+def part_stiffness_rows(config: 'RigConfig') -> list[list[str]]:
     """
     Rows [part, model, equation, derived stiffness] of every geometry-model part of a RigConfig.
 
@@ -656,7 +669,7 @@ def bushing_radial_warnings(config: 'RigConfig',
     return found
 
 
-def check_gear_speed_ratios(config, tolerance=1e-6):
+def check_gear_speed_ratios(config: 'RigConfig', tolerance: float = 1e-6) -> None:
     """
     Check every ``gear_pair`` against its shafts' ``speed_ratio`` in a RigConfig.
 

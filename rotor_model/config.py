@@ -16,7 +16,8 @@ UTF-8, nesting depth, alias expansion and duplicate keys.
 """
 import copy
 import math
-from typing import Annotated, Any, Literal, Optional
+import os
+from typing import Annotated, Any, Literal, Optional, Union
 
 import numpy as np
 from pydantic import (
@@ -40,6 +41,8 @@ MAX_CONFIG_BYTES = 1 << 20    # a rig config file; the shipped ones are < 12 KB
 MAX_YAML_DEPTH = 40           # nesting levels of a YAML document (a rig needs 6)
 MAX_YAML_NODES = 200_000      # scalars + collections after alias expansion
 PRINCIPAL_TOLERANCE = 1e-9    # relative slack of the principal-moment triangle inequality
+# What load_config reads: a YAML path, YAML text (it has a newline) or a parsed mapping.
+ConfigSource = Union[str, 'os.PathLike[str]', dict[str, Any]]
 
 
 def _quantity(unit, limit=None):
@@ -150,7 +153,7 @@ class Shaft(_Strict):
     sections: list[Section] = Field(min_length=1)
 
     @property
-    def length(self):
+    def length(self) -> float:
         """Shaft length in m, all sections."""
         return sum(s.length for s in self.sections)
 
@@ -471,21 +474,21 @@ class RigConfig(_Strict):
             return [layer.material for layer in section.layers]
         return [section.material or shaft.material]
 
-    def shaft(self, name):
+    def shaft(self, name: str) -> Shaft:
         """Return the shaft called ``name``."""
         for shaft in self.shafts:
             if shaft.name == name:
                 return shaft
         raise ConfigError(f'no shaft named {name!r}; shafts: {[s.name for s in self.shafts]}')
 
-    def body(self, name):
+    def body(self, name: str) -> Body:
         """Return the rigid body called ``name``."""
         for body in self.bodies:
             if body.name == name:
                 return body
         raise ConfigError(f'no body named {name!r}; bodies: {[b.name for b in self.bodies]}')
 
-    def default_orders(self):
+    def default_orders(self) -> list[float]:
         """Engine orders + 1X (+ 2X, 4X with misaligned U-joints), ascending."""
         orders = {1.0}
         if self.engine is not None:
@@ -496,7 +499,7 @@ class RigConfig(_Strict):
         return sorted(orders)
 
     @property
-    def analysis_orders(self):
+    def analysis_orders(self) -> list[float]:
         """Orders of the Campbell diagram: configured or default."""
         return list(self.orders) if self.orders else self.default_orders()
 
@@ -625,7 +628,7 @@ def parse_yaml(text: str, label: str) -> Any:
         raise ConfigError(f'{label}: not valid YAML: {_yaml_problem(err)}') from None
 
 
-def read_document(source):
+def read_document(source: ConfigSource) -> tuple[dict[str, Any], str]:
     """
     Return (raw rig mapping, label for messages) of a YAML path, YAML text or dict.
 
@@ -651,12 +654,12 @@ def read_document(source):
     return document, label
 
 
-def load_document(source):
+def load_document(source: ConfigSource) -> dict[str, Any]:
     """Return the raw rig mapping of a YAML path, YAML text or dict (a deep copy)."""
     return read_document(source)[0]
 
 
-def load_config(source):
+def load_config(source: ConfigSource) -> RigConfig:
     """
     Read and validate a rig config.
 
@@ -681,12 +684,12 @@ def load_config(source):
     return config
 
 
-def dump_config(config):
+def dump_config(config: RigConfig) -> dict[str, Any]:
     """Return a plain dict (SI numbers) of ``config`` for YAML writing."""
     return config.model_dump(exclude_none=True)
 
 
-def station_of(text, path):
+def station_of(text: object, path: str) -> tuple[str, Union[str, float]]:
     """
     Split a station ``'shaft@120 mm'`` into (shaft name, position spec).
 

@@ -8,8 +8,20 @@ the element's own spin speed.
 """
 from dataclasses import dataclass
 import functools
+from typing import TYPE_CHECKING, Union
 
 import numpy as np
+
+if TYPE_CHECKING:    # the element code reads config terms but needs no pydantic to run
+    from rotor_model.config import (
+        BearingDamping,
+        BearingStiffness,
+        BodyInertia,
+        CouplingDamping,
+        CouplingStiffness,
+        MountDamping,
+        MountStiffness,
+    )
 
 # Indices in a node's 6 DOF.
 Y, RZ, Z, RY, X, RX = range(6)
@@ -19,7 +31,8 @@ _XI = 0.5 * (_GAUSS_X + 1.0)
 _WEIGHT = 0.5 * _GAUSS_W
 
 
-def cowper_shear_coefficient(poisson, inner_diameter, outer_diameter):
+def cowper_shear_coefficient(poisson: float, inner_diameter: float,
+                             outer_diameter: float) -> float:
     """Return Cowper's shear coefficient κ of a hollow circular section (dimensionless)."""
     m = inner_diameter / outer_diameter
     m2 = (1.0 + m * m) ** 2
@@ -86,17 +99,17 @@ class Tube:
     inner_diameter: float
 
     @property
-    def area(self):
+    def area(self) -> float:
         """Cross-section in m^2."""
         return np.pi / 4.0 * (self.outer_diameter**2 - self.inner_diameter**2)
 
     @property
-    def second_moment(self):
+    def second_moment(self) -> float:
         """Diametral second moment of area I (m^4)."""
         return np.pi / 64.0 * (self.outer_diameter**4 - self.inner_diameter**4)
 
     @property
-    def shear_coefficient(self):
+    def shear_coefficient(self) -> float:
         """Cowper's κ for this tube."""
         return cowper_shear_coefficient(self.E / (2.0 * self.G) - 1.0, self.inner_diameter,
                                         self.outer_diameter)
@@ -136,7 +149,7 @@ class ShaftElement:
         return coefficient / self.length * np.array([[1.0, -1.0], [-1.0, 1.0]])
 
     @functools.cached_property
-    def mass(self):
+    def mass(self) -> np.ndarray:
         """Consistent mass matrix (12, 12), kg and kg*m^2."""
         t = self.tube
         mass4, rotary4, _ = self._plane
@@ -149,7 +162,7 @@ class ShaftElement:
         return m
 
     @functools.cached_property
-    def stiffness(self):
+    def stiffness(self) -> np.ndarray:
         """Elastic stiffness matrix (12, 12): bending (+shear), axial, torsion."""
         t = self.tube
         k = self.bending_stiffness.copy()
@@ -158,25 +171,25 @@ class ShaftElement:
         return k
 
     @functools.cached_property
-    def bending_stiffness(self):
+    def bending_stiffness(self) -> np.ndarray:
         """Bending (+shear) part of the stiffness (12, 12)."""
         _, _, stiff4 = self._plane
         return _S_XY.T @ stiff4 @ _S_XY + _S_XZ.T @ stiff4 @ _S_XZ
 
     @functools.cached_property
-    def gyroscopic(self):
+    def gyroscopic(self) -> np.ndarray:
         """Gyroscopic matrix per rad/s of spin (12, 12), skew-symmetric."""
         _, rotary4, _ = self._plane
         # Polar inertia per length is twice the diametral one for a tube.
         return 2.0 * (_S_XY.T @ rotary4 @ _S_XZ - _S_XZ.T @ rotary4 @ _S_XY)
 
     @functools.cached_property
-    def internal_damping(self):
+    def internal_damping(self) -> np.ndarray:
         """Rotating-frame viscous damping ξ_s K (12, 12), N*s/m (eq. 2)."""
         return self.tube.internal_damping * self.stiffness
 
     @functools.cached_property
-    def circulatory(self):
+    def circulatory(self) -> np.ndarray:
         """K_rd per rad/s of spin (12, 12): ξ_s couples the bending planes (eq. 3)."""
         _, _, stiff4 = self._plane
         return self.tube.internal_damping * (_S_XY.T @ stiff4 @ _S_XZ - _S_XZ.T @ stiff4 @ _S_XY)
@@ -191,13 +204,13 @@ class DiskElement:
     diametral_inertia: float
 
     @property
-    def mass(self):
+    def mass(self) -> np.ndarray:
         """Mass matrix (6, 6)."""
         return np.diag([self.mass_, self.diametral_inertia, self.mass_, self.diametral_inertia,
                         self.mass_, self.polar_inertia])
 
     @property
-    def gyroscopic(self):
+    def gyroscopic(self) -> np.ndarray:
         """Gyroscopic matrix per rad/s of spin (6, 6): I_d θ̈y + I_p Ω θ̇z = M_y."""
         g = np.zeros((6, 6))
         g[RY, RZ] = self.polar_inertia
@@ -205,7 +218,7 @@ class DiskElement:
         return g
 
 
-def bearing_matrix(k):
+def bearing_matrix(k: Union['BearingStiffness', 'BearingDamping']) -> np.ndarray:
     """Node 6x6 matrix from bearing terms {yy, zz, yz, zy, xx, tilt, torsion}."""
     m = np.zeros((6, 6))
     m[Y, Y], m[Z, Z], m[Y, Z], m[Z, Y] = k.yy, k.zz, k.yz, k.zy
@@ -215,23 +228,23 @@ def bearing_matrix(k):
     return m
 
 
-def coupling_diagonal(terms):
+def coupling_diagonal(terms: Union['CouplingStiffness', 'CouplingDamping']) -> np.ndarray:
     """Node 6x6 diagonal from coupling terms {torsional, radial, angular, axial}."""
     return np.diag([terms.radial, terms.angular, terms.radial, terms.angular, terms.axial,
                     terms.torsional])
 
 
-def mount_diagonal(terms):
+def mount_diagonal(terms: Union['MountStiffness', 'MountDamping']) -> np.ndarray:
     """Point 6x6 diagonal from mount terms {x, y, z, rx, ry, rz}."""
     return np.diag([terms.y, terms.rz, terms.z, terms.ry, terms.x, terms.rx])
 
 
-def two_node(k):
+def two_node(k: np.ndarray) -> np.ndarray:
     """12x12 matrix of a spring ``k`` (6, 6) acting on the relative motion of two nodes."""
     return np.block([[k, -k], [-k, k]])
 
 
-def rigid_point_map(offset):
+def rigid_point_map(offset: np.ndarray) -> np.ndarray:
     """
     Map (6, 6) from a body's CG DOF to a point's DOF, both [y, rz, z, ry, x, rx].
 
@@ -251,7 +264,7 @@ def rigid_point_map(offset):
     return t
 
 
-def body_mass(mass, inertia):
+def body_mass(mass: float, inertia: 'BodyInertia') -> np.ndarray:
     """Mass matrix (6, 6) of a rigid body at its CG; ``inertia`` has xx..yz tensor entries."""
     m = np.zeros((6, 6))
     m[Y, Y] = m[Z, Z] = m[X, X] = mass
