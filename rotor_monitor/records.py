@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
-from rotor_model.results import CampbellResult, CriticalSpeed
+from rotor_model.results import CampbellResult, CriticalSpeed, Family, Whirl
 
 
 class AlarmLevel(IntEnum):
@@ -80,16 +80,17 @@ class ModesAtSpeed:
     Natural frequencies of the tracked modes at one running speed.
 
     Arrays have shape (n_modes,): ``mode_index`` tracked-mode index,
-    ``frequency_hz`` natural frequency (Hz), ``damping_ratio`` (-), ``family``
-    and ``whirl`` strings from rotor_model.results FAMILIES / WHIRLS.
+    ``frequency_hz`` natural frequency (Hz), ``damping_ratio`` (-); ``family``
+    and ``whirl`` (n_modes,) tuples of the rotor_model.results ``Family`` / ``Whirl``
+    names.
     """
 
     speed_rpm: float
     mode_index: np.ndarray
     frequency_hz: np.ndarray
     damping_ratio: np.ndarray
-    family: tuple[str, ...]
-    whirl: tuple[str, ...]
+    family: tuple[Family, ...]
+    whirl: tuple[Whirl, ...]
 
 
 @dataclass

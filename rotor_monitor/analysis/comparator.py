@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 from rotor_monitor.alarms import (
+    AlertDangerAlarm,
     CriticalSpeedConfig,
     CriticalSpeedMonitor,
     FirstOut,
@@ -42,12 +43,22 @@ from rotor_monitor.analysis.dsp import (
     order_amplitudes,
     pick_peaks,
     SpectrumConfig,
+    SpectrumFrame,
     StreamingSpectrum,
 )
 from rotor_monitor.analysis.prediction import ModeTable, RPM_PER_RAD_S
 from rotor_monitor.analysis.shaft_angle import ShaftAngle
 from rotor_monitor.ingest.stamp_window import StampWindow, StampWindowConfig
-from rotor_monitor.records import AlarmEvent, LEVEL_NAMES, OverallLevel, STALE
+from rotor_monitor.records import (
+    AlarmEvent,
+    AlarmStatus,
+    LEVEL_NAMES,
+    OverallLevel,
+    Prediction,
+    SpeedSample,
+    STALE,
+    VibrationBlock,
+)
 from rotor_monitor.ros.messages import TOPIC_SPEED, TOPIC_VIBRATION
 
 NS = 1_000_000_000
@@ -75,7 +86,7 @@ class ComparatorConfig:
     """
 
     reference_shaft: str = ''
-    orders: tuple = ()
+    orders: tuple[float, ...] = ()
     spectrum: SpectrumConfig = SpectrumConfig()
     critical: CriticalSpeedConfig = CriticalSpeedConfig()
     level: SetpointConfig = SetpointConfig(ISO_20816_ZONES_MM_S[1], ISO_20816_ZONES_MM_S[2])
@@ -125,12 +136,12 @@ class ComparatorOutput:
     'malformed', or 'channel_limit': more than MAX_CHANNELS channel names).
     """
 
-    events: list = field(default_factory=list)
-    spectra: list = field(default_factory=list)
-    overall: list = field(default_factory=list)
-    orders: list = field(default_factory=list)
-    peaks: list = field(default_factory=list)
-    channels: tuple = ()
+    events: list[AlarmEvent] = field(default_factory=list)
+    spectra: list[SpectrumFrame] = field(default_factory=list)
+    overall: list[list[OverallLevel]] = field(default_factory=list)
+    orders: list[OrderFrame] = field(default_factory=list)
+    peaks: list[PeakFrame] = field(default_factory=list)
+    channels: tuple[str, ...] = ()
     rejected: str = ''
 
 
@@ -153,7 +164,8 @@ def _row_median(values):
 class Comparator:
     """Speed, vibration and prediction in; alarm statuses, events and spectra out."""
 
-    def __init__(self, config=ComparatorConfig(), hardware_id=''):
+    def __init__(self, config: ComparatorConfig = ComparatorConfig(),
+                 hardware_id: str = '') -> None:
         """Start with no prediction, no data (every alarm source STALE)."""
         self.config = config
         self.hardware_id = hardware_id
@@ -162,26 +174,27 @@ class Comparator:
         self.health = SensorHealthMonitor(config.health)
         self.stamps = StampWindow(config.stamps)
         self.first_out = FirstOut()
-        self.levels = {}
-        self.prediction = None
-        self._modes = None
-        self._tracked_orders = None
-        self._weights = (None, None)
-        self.channels = ()
-        self._level_alarms = []
-        self.log = deque(maxlen=1000)
-        self._analyzer = None
+        self.levels: dict[str, VibrationLevelMonitor] = {}
+        self.prediction: Prediction | None = None
+        self._modes: ModeTable | None = None
+        self._tracked_orders: np.ndarray | None = None
+        self._weights: tuple[tuple[int, float, tuple[float, float]] | None,
+                             np.ndarray | None] = (None, None)
+        self.channels: tuple[str, ...] = ()
+        self._level_alarms: list[tuple[str, AlertDangerAlarm]] = []
+        self.log: deque[AlarmEvent] = deque(maxlen=1000)
+        self._analyzer: StreamingSpectrum | None = None
         # 1x phase is against the tach angle where the JointState carries one.
         self._speed = ShaftAngle(config.critical.stale_timeout_s, capacity=4096)
-        self._suspect_until = {}
-        self._last_levels = {}
-        self._last_pairs = None
+        self._suspect_until: dict[str, int] = {}
+        self._last_levels: dict[str, int] = {}
+        self._last_pairs: list[tuple[str, int]] | None = None
         self.speed_rpm = math.nan
         self.blocks_processed = 0
         self.samples_processed = 0
 
     # -- inputs -----------------------------------------------------------
-    def on_prediction(self, prediction):
+    def on_prediction(self, prediction: Prediction) -> ComparatorOutput:
         """Use a new Prediction (critical speeds, Campbell) from now on."""
         self.prediction = prediction
         self._modes = ModeTable(prediction)
@@ -190,7 +203,7 @@ class Comparator:
         self.drift = ModelDriftMonitor(self.config.drift)  # matches of the old modes are void
         return self._finish(ComparatorOutput())
 
-    def on_speed(self, sample):
+    def on_speed(self, sample: SpeedSample) -> ComparatorOutput:
         """Feed one SpeedSample; returns the events (critical-speed proximity)."""
         out = ComparatorOutput()
         ref = self.config.reference_shaft
@@ -220,7 +233,7 @@ class Comparator:
             out.events.extend(e for e in events if e.kind != 'level')
         return self._finish(out)
 
-    def on_vibration(self, block):
+    def on_vibration(self, block: VibrationBlock) -> ComparatorOutput:
         """Feed one VibrationBlock; return events, spectra, overall levels, orders, peaks."""
         out = ComparatorOutput()
         if len(self.levels) + sum(name not in self.levels for name in block.channels) > \
@@ -231,18 +244,19 @@ class Comparator:
         if out.rejected:
             return self._finish(out)
         check = self.health.check_block(block)
-        if check.drop:
+        if check.drop or check.samples is None:  # a dropped block carries no samples
             out.rejected = 'time_backwards'
             return self._finish(out)
         cfg = self.config
-        if check.restart or self._analyzer is None or block.channels != self.channels \
-                or self._analyzer.fs != block.sample_rate_hz:
-            self._start_stream(block)
+        analyzer = self._analyzer
+        if check.restart or analyzer is None or block.channels != self.channels \
+                or analyzer.fs != block.sample_rate_hz:
+            analyzer = self._start_stream(block)
         end_ns = block.stamp_ns + block.duration_ns
         hold_ns = int(cfg.spectrum.nperseg * cfg.spectrum.averages * NS / block.sample_rate_hz)
         for name in np.asarray(block.channels)[check.bad]:
             self._suspect_until[str(name)] = end_ns + hold_ns
-        frames = self._analyzer.feed(check.samples, block.stamp_ns)
+        frames = analyzer.feed(check.samples, block.stamp_ns)
         self.blocks_processed += 1
         self.samples_processed += check.samples.size
         out.spectra = frames
@@ -250,7 +264,7 @@ class Comparator:
             self._analyse(frame, block.sample_rate_hz, out)
         return self._finish(out)
 
-    def tick(self, now_ns):
+    def tick(self, now_ns: int) -> ComparatorOutput:
         """Advance the clock (node clock, sim time in a replay): staleness of every source."""
         self.health.tick(now_ns)
         self.stamps.tick(now_ns)
@@ -259,8 +273,8 @@ class Comparator:
         return self._finish(out, now_ns)
 
     # -- analysis ---------------------------------------------------------
-    def _start_stream(self, block):
-        """(Re)start the spectra for a new channel set, rate, or after a gap."""
+    def _start_stream(self, block: VibrationBlock) -> StreamingSpectrum:
+        """(Re)start the spectra for a new channel set, rate, or after a gap; return them."""
         self.channels = tuple(block.channels)
         self._analyzer = StreamingSpectrum(self.config.spectrum, block.sample_rate_hz,
                                            len(self.channels))
@@ -271,6 +285,7 @@ class Comparator:
         # (source, alarm) of the current channels in statuses() order, read on every output.
         self._level_alarms = [(self.levels[name].source, self.levels[name].alarm)
                               for name in self.channels]
+        return self._analyzer
 
     def _orders(self):
         """Orders tracked (n_orders,): 1x, the prediction's order lines, the configured extras."""
@@ -356,7 +371,7 @@ class Comparator:
         return self.health.speed_status() if name == 'speed' else \
             self.health.channel_status(name)
 
-    def statuses(self):
+    def statuses(self) -> list[AlarmStatus]:
         """Return every AlarmStatus: critical speed, levels per sensor, drift, sensor health."""
         statuses = [self.critical.status()]
         statuses += [self.levels[name].status() for name in self.channels if name in self.levels]
@@ -391,6 +406,6 @@ class Comparator:
         out.channels = self.channels
         return out
 
-    def level_key(self):
+    def level_key(self) -> tuple[tuple[str, int], ...]:
         """Return (source, level) pairs; publish the alarms when this changes."""
         return tuple(sorted(self._last_levels.items()))

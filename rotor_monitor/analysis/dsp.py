@@ -15,6 +15,7 @@ each order's complex amplitude is the windowed projection of the segment on
 exp(j * order * theta(t)), theta the shaft angle of the reference shaft.
 """
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 import functools
 import math
@@ -41,9 +42,9 @@ class SpectrumConfig:
     overlap: float = 0.5
     window: str = 'hann'
     averages: int = 4
-    band_hz: tuple = (10.0, 1000.0)
+    band_hz: tuple[float, float] = (10.0, 1000.0)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         """Reject settings that cannot give a spectrum, naming the field."""
         if int(self.nperseg) < 16:
             raise ConfigError(f'nperseg={self.nperseg}, must be >= 16 samples')
@@ -61,13 +62,13 @@ class SpectrumConfig:
                 f'window={self.window!r} is not a scipy.signal window: {exc}') from None
 
     @property
-    def hop(self):
+    def hop(self) -> int:
         """Return the samples between the starts of consecutive segments."""
         return max(1, int(round(self.nperseg * (1.0 - self.overlap))))
 
 
 @functools.lru_cache(maxsize=32)
-def window_weights(window, nperseg):
+def window_weights(window: str, nperseg: int) -> tuple[np.ndarray, float, float]:
     """
     Return (w (nperseg,), coherent gain sum(w), power sum(w^2)) of a periodic window.
 
@@ -79,7 +80,8 @@ def window_weights(window, nperseg):
     return w, float(w.sum()), float(np.dot(w, w))
 
 
-def segment_spectra(segments, fs, window):
+def segment_spectra(segments: np.ndarray, fs: float,
+                    window: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     Return (freqs_hz, amplitude, psd) of windowed segments.
 
@@ -90,7 +92,8 @@ def segment_spectra(segments, fs, window):
     return freqs, np.swapaxes(amplitude, -1, -2), np.swapaxes(psd, -1, -2)
 
 
-def channel_spectra(segments, fs, window):
+def channel_spectra(segments: np.ndarray, fs: float,
+                    window: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     Return (freqs_hz, amplitude, psd) of windowed channel-major segments.
 
@@ -114,7 +117,8 @@ def channel_spectra(segments, fs, window):
     return np.fft.rfftfreq(nperseg, 1.0 / fs), amplitude, psd
 
 
-def welch_psd(samples, fs, config=SpectrumConfig()):
+def welch_psd(samples: np.ndarray, fs: float,
+              config: SpectrumConfig = SpectrumConfig()) -> tuple[np.ndarray, np.ndarray]:
     """Return (freqs_hz, psd (n_freq, n_channels)) by Welch's method over a whole record."""
     nperseg = min(int(config.nperseg), samples.shape[0])
     return signal.welch(samples, fs=fs, window=config.window, nperseg=nperseg,
@@ -122,7 +126,8 @@ def welch_psd(samples, fs, config=SpectrumConfig()):
                         scaling='density', detrend=False)
 
 
-def band_weights(freqs_hz, band_hz):
+def band_weights(freqs_hz: np.ndarray | Sequence[float],
+                 band_hz: tuple[float, float]) -> np.ndarray:
     """
     Return the weights (2, n_freq) of the overall levels in ``band_hz`` (low, high) Hz.
 
@@ -143,7 +148,8 @@ def band_weights(freqs_hz, band_hz):
     return weights
 
 
-def order_amplitudes(segment, fs, theta, orders, window):
+def order_amplitudes(segment: np.ndarray, fs: float, theta: np.ndarray,
+                     orders: np.ndarray | Sequence[float], window: str) -> np.ndarray:
     """
     Return the complex order amplitudes (n_orders, n_channels) of one segment.
 
@@ -163,7 +169,7 @@ def order_amplitudes(segment, fs, theta, orders, window):
     return (2.0 / coherent) * (re - 1j * im)
 
 
-def order_phasors(orders, theta):
+def order_phasors(orders: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """
     Return exp(j * order * theta) (n_orders, n) for ``orders`` (n_orders,) and ``theta`` (n,) rad.
 
@@ -186,7 +192,9 @@ def order_phasors(orders, theta):
     return out
 
 
-def pick_peaks(freqs_hz, spectrum, count=8, prominence_db=6.0, band_hz=(0.0, math.inf)):
+def pick_peaks(freqs_hz: np.ndarray, spectrum: np.ndarray, count: int = 8,
+               prominence_db: float = 6.0, band_hz: tuple[float, float] = (0.0, math.inf),
+               ) -> tuple[np.ndarray, np.ndarray]:
     """
     Return (freq_hz (k,), value (k,)) of the ``count`` most prominent peaks, strongest first.
 
@@ -240,7 +248,7 @@ class StreamingSpectrum:
     SpectrumFrame. :meth:`reset` drops the buffered samples (after a gap).
     """
 
-    def __init__(self, config, sample_rate_hz, n_channels):
+    def __init__(self, config: SpectrumConfig, sample_rate_hz: float, n_channels: int) -> None:
         """Set up for ``n_channels`` channels at ``sample_rate_hz`` Hz."""
         self.config = config
         self.fs = float(sample_rate_hz)
@@ -248,13 +256,13 @@ class StreamingSpectrum:
         self._history = deque(maxlen=int(config.averages))
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget buffered samples and the PSD average (the next block starts fresh)."""
         # Channel-major (n_channels, n): every per-channel operation runs on contiguous memory.
         self._pending = np.zeros((self.n_channels, 0), dtype=np.float64)
         self._history.clear()
 
-    def feed(self, samples, stamp_ns):
+    def feed(self, samples: np.ndarray, stamp_ns: int) -> list[SpectrumFrame]:
         """
         Append ``samples`` (n, n_channels) whose first sample is at ``stamp_ns``.
 

@@ -6,19 +6,24 @@ Campbell diagram and critical speeds; :func:`modes_at` interpolates the
 natural frequencies of the tracked modes at a running speed from the
 Campbell data (no eigen-solution at run time).
 """
+from collections.abc import Sequence
 import math
+from typing import Optional
 
 import numpy as np
 from rotor_model.assembly import build_model
 from rotor_model.campbell import campbell, default_speeds
-from rotor_model.config import load_config
+from rotor_model.config import ConfigSource, load_config, RigConfig
 from rotor_model.errors import RotorModelError
 from rotor_monitor.records import ModesAtSpeed, Prediction
 
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
-def compute_prediction(config, speed_range_rpm=None, orders=None, n_modes=8, n_speeds=41):
+def compute_prediction(config: RigConfig | ConfigSource,
+                       speed_range_rpm: Optional[tuple[float, float]] = None,
+                       orders: Optional[Sequence[float]] = None, n_modes: int = 8,
+                       n_speeds: int = 41) -> Prediction:
     """
     Return the Prediction of a rig config.
 
@@ -29,7 +34,7 @@ def compute_prediction(config, speed_range_rpm=None, orders=None, n_modes=8, n_s
     ``n_modes`` tracked modes; ``n_speeds`` grid points. Raises
     RotorModelError naming the bad field.
     """
-    cfg = config if hasattr(config, 'analysis_orders') else load_config(config)
+    cfg = config if isinstance(config, RigConfig) else load_config(config)
     if n_modes < 1:
         raise RotorModelError(f'n_modes={n_modes}, must be >= 1')
     if n_speeds < 2:
@@ -57,7 +62,7 @@ class ModeTable:
     mode at once (the comparator asks once per spectrum).
     """
 
-    def __init__(self, prediction):
+    def __init__(self, prediction: Prediction) -> None:
         """Lay out the Campbell data of ``prediction``."""
         camp = prediction.campbell
         modes = camp.modes
@@ -70,7 +75,7 @@ class ModeTable:
         self.family = tuple(m.family for m in modes)
         self.whirl = tuple(m.whirl for m in modes)
 
-    def at(self, rpm):
+    def at(self, rpm: float) -> ModesAtSpeed:
         """
         Return the ModesAtSpeed at ``rpm`` (reference shaft).
 
@@ -109,7 +114,7 @@ def as_received(prediction: Prediction) -> Prediction:
     return received
 
 
-def modes_at(prediction, rpm):
+def modes_at(prediction: Prediction, rpm: float) -> ModesAtSpeed:
     """
     Return the ModesAtSpeed of every tracked mode at ``rpm`` (reference shaft).
 

@@ -17,12 +17,17 @@ sensor, so a rig keeps its own DBC and only writes the mapping:
 
 Decoded values are SI: rad/s, rad, m/s^2; time stamps integer ns.
 """
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 import math
+import os
 import re
+from typing import Any, cast, Optional, Union
 
 import can
 import cantools
+from cantools.database.can import Database, Message
+from cantools.database.can.signal import Signal
 import numpy as np
 from rotor_model.errors import RotorModelError
 
@@ -45,7 +50,7 @@ class FrameError(RotorModelError):
     Live code counts these by kind and goes on.
     """
 
-    def __init__(self, kind, message):
+    def __init__(self, kind: str, message: str) -> None:
         super().__init__(message)
         self.kind = kind
 
@@ -79,28 +84,29 @@ class ChannelMap:
     DBC message attribute ``SampleRate``.
     """
 
-    speeds: tuple
-    sensors: tuple
+    speeds: tuple[tuple[str, str, Optional[str]], ...]
+    sensors: tuple[tuple[str, str, Optional[int]], ...]
     sample_rate_hz: float = 0.0
     signals: SignalNames = SignalNames()
 
     @classmethod
-    def parse(cls, speed_entries, vibration_entries, sample_rate_hz=0.0,
-              signals=SignalNames()):
+    def parse(cls, speed_entries: Iterable[str], vibration_entries: Iterable[str],
+              sample_rate_hz: float = 0.0, signals: SignalNames = SignalNames()) -> 'ChannelMap':
         """
         Build the map from ``SHAFT=MESSAGE[.SIGNAL]`` and ``SENSOR=MESSAGE[:ID]`` strings.
 
         Raises RotorModelError naming the bad entry and the allowed form.
         """
-        speeds = []
+        speeds: list[tuple[str, str, Optional[str]]] = []
         for entry in speed_entries:
             match = re.fullmatch(r'\s*([\w./-]+)\s*=\s*(\w+)(?:\.(\w+))?\s*', entry)
             if not match:
                 raise RotorModelError(
                     f'speed_channels entry {entry!r}: expected SHAFT=MESSAGE[.SIGNAL], '
                     "e.g. 'engine=TACH_1' or 'engine=EEC1.EngSpeed'")
-            speeds.append(match.groups())
-        sensors = []
+            shaft, message, signal = match.groups()
+            speeds.append((shaft, message, signal))
+        sensors: list[tuple[str, str, Optional[int]]] = []
         for entry in vibration_entries:
             match = re.fullmatch(r'\s*([\w./-]+)\s*=\s*(\w+)(?::(\d+))?\s*', entry)
             if not match:
@@ -158,7 +164,8 @@ class SampleFrame:
     group: str = ''
 
 
-def _unit_factor(signal, table, quantity, message):
+def _unit_factor(signal: Signal, table: dict[str, float], quantity: str,
+                 message: Message) -> float:
     """SI factor of ``signal``'s DBC unit, or RotorModelError naming the allowed units."""
     unit = (signal.unit or '').strip()
     factor = table.get(unit.lower(), table.get(unit))
@@ -177,19 +184,20 @@ def _natural_key(name):
 class _TachDecoder:
     """Decoder of one message carrying one or more shaft speeds."""
 
-    def __init__(self, message, names):
+    def __init__(self, message: Message, names: SignalNames) -> None:
         self.message = message
-        self.shafts = []
+        self.shafts: list[tuple[str, str, float]] = []
         signal_names = {s.name for s in message.signals}
         self.angle = names.angle if names.angle in signal_names else None
         self.angle_valid = names.angle_valid if names.angle_valid in signal_names else None
         self.counter = names.counter if names.counter in signal_names else None
         self.modulus = (1 << message.get_signal_by_name(self.counter).length
                         if self.counter else 0)
-        self.angle_factor = (None if self.angle is None else _unit_factor(
+        # 1.0 (never used) for a message without an angle signal.
+        self.angle_factor = (1.0 if self.angle is None else _unit_factor(
             message.get_signal_by_name(self.angle), ANGLE_UNITS, 'angle', message))
 
-    def add(self, shaft, signal_name):
+    def add(self, shaft: str, signal_name: str) -> None:
         """Read ``shaft`` from ``signal_name`` of this message."""
         try:
             signal = self.message.get_signal_by_name(signal_name)
@@ -200,7 +208,7 @@ class _TachDecoder:
         self.shafts.append((shaft, signal_name,
                             _unit_factor(signal, SPEED_UNITS, 'speed', self.message)))
 
-    def decode(self, values, stamp_ns):
+    def decode(self, values: dict[str, Any], stamp_ns: int) -> list[TachReading]:
         """Return the readings of every mapped shaft from a decoded signal dict."""
         angle = math.nan
         if self.angle is not None and (self.angle_valid is None or values[self.angle_valid]):
@@ -213,7 +221,7 @@ class _TachDecoder:
 class _SampleDecoder:
     """Decoder of one accelerometer message (one or several channels)."""
 
-    def __init__(self, message, names, sample_rate_hz):
+    def __init__(self, message: Message, names: SignalNames, sample_rate_hz: float) -> None:
         self.message = message
         samples = sorted((s for s in message.signals if s.name.startswith(names.sample_prefix)),
                          key=lambda s: _natural_key(s.name))
@@ -235,9 +243,9 @@ class _SampleDecoder:
                 f'DBC message {message.name}: no sample rate; set the sample_rate parameter (Hz) '
                 'or a SampleRate message attribute in the DBC')
         self.sample_rate_hz = rate
-        self.sensors = {}
+        self.sensors: dict[Optional[int], str] = {}
 
-    def add(self, sensor, channel_id):
+    def add(self, sensor: str, channel_id: Optional[int]) -> None:
         """Read ``sensor`` from frames with ``channel_id`` (None: every frame)."""
         if channel_id is not None and self.channel is None:
             raise RotorModelError(
@@ -253,7 +261,7 @@ class _SampleDecoder:
                 f'mapped to {self.sensors[channel_id]!r}')
         self.sensors[channel_id] = sensor
 
-    def decode(self, values, stamp_ns):
+    def decode(self, values: dict[str, Any], stamp_ns: int) -> list[SampleFrame]:
         """Return the SampleFrame of a decoded signal dict (FrameError: unmapped channel)."""
         channel = int(values[self.channel]) if self.channel is not None else None
         sensor = self.sensors.get(channel)
@@ -276,10 +284,10 @@ class RigCodec:
     ``tach_message`` and ``sample_message`` encode for the simulator.
     """
 
-    def __init__(self, database, channel_map):
+    def __init__(self, database: Database, channel_map: ChannelMap) -> None:
         self.database = database
         self.channel_map = channel_map
-        self._decoders = {}
+        self._decoders: dict[tuple[int, bool], _TachDecoder | _SampleDecoder] = {}
         names = channel_map.signals
         for shaft, message_name, signal in channel_map.speeds:
             message = self._message(message_name, f'speed channel {shaft!r}')
@@ -297,12 +305,17 @@ class RigCodec:
                            for channel, sensor in d.sensors.items()}
 
     @classmethod
-    def from_file(cls, dbc_path, channel_map):
+    def from_file(cls, dbc_path: Union[str, 'os.PathLike[str]'],
+                  channel_map: ChannelMap) -> 'RigCodec':
         """Load ``dbc_path`` (any format cantools reads) and build the codec."""
         try:
             database = cantools.database.load_file(str(dbc_path), strict=True)
         except (OSError, cantools.database.UnsupportedDatabaseFormatError) as err:
             raise RotorModelError(f'DBC file {dbc_path}: cannot load: {err}') from None
+        if not isinstance(database, Database):  # e.g. a .cdd diagnostics database
+            raise RotorModelError(f'DBC file {dbc_path}: not a CAN database (a '
+                                  f'{type(database).__module__} one); give a .dbc, .kcd, '
+                                  '.arxml or .sym file')
         return cls(database, channel_map)
 
     def _message(self, name, what):
@@ -324,38 +337,38 @@ class RigCodec:
         return decoder
 
     @property
-    def shafts(self):
+    def shafts(self) -> tuple[str, ...]:
         """Return the mapped shaft names in map order."""
         return tuple(s[0] for s in self.channel_map.speeds)
 
     @property
-    def mapped_ids(self) -> tuple:
+    def mapped_ids(self) -> tuple[tuple[str, str], ...]:
         """Return ((DBC message name, frame id as candump writes it), ...) of mapped messages."""
         return tuple((d.message.name, f'0x{frame_id:08X}' if extended else f'0x{frame_id:03X}')
                      for (frame_id, extended), d in sorted(self._decoders.items()))
 
     @property
-    def sensors(self):
+    def sensors(self) -> tuple[str, ...]:
         """Return the mapped sensor names in map order."""
         return tuple(s[0] for s in self.channel_map.sensors)
 
     @property
-    def sensor_groups(self):
+    def sensor_groups(self) -> dict[str, tuple[str, ...]]:
         """Return {DBC message name: its sensors in map order} (one ADC per message)."""
-        groups = {}
+        groups: dict[str, list[str]] = {}
         for sensor, message, _ in self.channel_map.sensors:
             groups.setdefault(message, []).append(sensor)
         return {message: tuple(sensors) for message, sensors in groups.items()}
 
-    def sample_rate_hz(self, sensor):
+    def sample_rate_hz(self, sensor: str) -> float:
         """Return the sample rate (Hz) of ``sensor``."""
         return self._sensor_of[sensor][0].sample_rate_hz
 
-    def samples_per_frame(self, sensor):
+    def samples_per_frame(self, sensor: str) -> int:
         """Return the number of samples one frame of ``sensor`` carries."""
         return len(self._sensor_of[sensor][0].sample_names)
 
-    def decode(self, msg):
+    def decode(self, msg: can.Message) -> list[TachReading] | list[SampleFrame]:
         """
         Return the readings carried by ``msg`` (python-can Message), stamped with its time.
 
@@ -374,16 +387,18 @@ class RigCodec:
             raise FrameError('wrong_dlc', f'{message.name} (0x{msg.arbitration_id:X}): '
                              f'{len(msg.data)} data bytes, the DBC says {message.length}')
         try:
-            values = message.decode(msg.data, decode_choices=False)
+            # Without decode_containers, decode returns the signal dict.
+            values = cast(dict[str, Any], message.decode(bytes(msg.data), decode_choices=False))
         except (cantools.database.DecodeError, ValueError) as err:
             raise FrameError('undecodable', f'{message.name}: {err}') from None
         return decoder.decode(values, int(round(msg.timestamp * 1e9)))
 
-    def tach_message(self, shaft, stamp_s, speed_rad_s, angle_rad=math.nan, counter=0):
+    def tach_message(self, shaft: str, stamp_s: float, speed_rad_s: float,
+                     angle_rad: float = math.nan, counter: int = 0) -> can.Message:
         """Encode one speed frame of ``shaft`` as a python-can Message stamped ``stamp_s``."""
         decoder = self._tach_of[shaft]
         message = decoder.message
-        values = {s.name: 0 for s in message.signals}
+        values: dict[str, float] = {s.name: 0 for s in message.signals}
         for name, signal, factor in decoder.shafts:
             if name == shaft:
                 values[signal] = speed_rad_s / factor
@@ -395,7 +410,8 @@ class RigCodec:
             values[decoder.counter] = counter % decoder.modulus
         return self._can_message(message, values, stamp_s)
 
-    def sample_message(self, sensor, stamp_s, sequence, samples):
+    def sample_message(self, sensor: str, stamp_s: float, sequence: int,
+                       samples: np.ndarray | Sequence[float]) -> can.Message:
         """
         Encode one accelerometer frame of ``sensor``.
 
@@ -404,10 +420,10 @@ class RigCodec:
         """
         decoder, channel = self._sensor_of[sensor]
         message = decoder.message
-        values = {s.name: 0 for s in message.signals}
+        values: dict[str, float] = {s.name: 0 for s in message.signals}
         scaled = np.asarray(samples, float) / decoder.factor
         values.update(zip(decoder.sample_names, scaled.tolist()))
-        if decoder.channel is not None:
+        if decoder.channel is not None and channel is not None:  # add() pairs the two
             values[decoder.channel] = channel
         if decoder.sequence is not None:
             values[decoder.sequence] = sequence % decoder.modulus
