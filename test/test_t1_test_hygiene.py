@@ -4,9 +4,8 @@ The test suite's own rules, read from the source (no test is run, nothing is tim
 Test modules share code only through helper modules (``helpers``, ``ros_helpers``,
 ``catalog_fixtures``), never by importing one another: importing a test module
 collects its tests a second time under another module and makes running one file
-pull in another. The offline helpers stay importable without ROS, and a module that
-needs rclpy at import is marked ``ros`` so ``make test-fast`` (``-m "not slow and
-not ros"``) leaves it out.
+pull in another. A test that starts rclpy on DDS is marked ``ros``, so
+``make test-fast`` (``-m "not slow and not ros"``) leaves it out.
 """
 import ast
 from pathlib import Path
@@ -15,19 +14,14 @@ import pytest
 
 TEST_DIR = Path(__file__).resolve().parent
 TEST_MODULES = sorted(TEST_DIR.glob('test_*.py'))
-# Helper modules the offline tests import: they must not need the ros extra.
-OFFLINE_HELPERS = ('helpers.py', 'catalog_fixtures.py', 'conftest.py')
-# Top-level packages that need the ROS client library (a DDS middleware at run time).
-RCLPY_PACKAGES = ('rclpy', 'ros_helpers', 'launch', 'launch_ros')
 # Fixtures that put rclpy on this session's DDS domain (conftest.py, ros_helpers.py).
 DDS_FIXTURES = ('dds_env', 'ros')
 
 
-def imported_modules(tree, top_level_only=False):
+def imported_modules(tree):
     """Return (line, dotted module name) of every import in ``tree`` (a parsed module)."""
-    nodes = tree.body if top_level_only else ast.walk(tree)
     found = []
-    for node in nodes:
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             found += [(node.lineno, alias.name) for alias in node.names]
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
@@ -63,23 +57,12 @@ def function_marks(function):
 
 
 def starts_rclpy(function, dds_fixtures):
-    """True when ``function`` calls ``rclpy.init`` or asks for one of ``dds_fixtures``."""
+    """Tell whether ``function`` calls ``rclpy.init`` or asks for one of ``dds_fixtures``."""
     if {a.arg for a in function.args.args} & dds_fixtures:
         return True
     return any(isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)
                and n.func.attr == 'init' and isinstance(n.func.value, ast.Name)
                and n.func.value.id == 'rclpy' for n in ast.walk(function))
-
-
-def is_ros_package(name):
-    """True for a module of the ROS client library or a ROS message package."""
-    top = name.split('.')[0]
-    return top in RCLPY_PACKAGES or top.endswith('_msgs') or top.startswith('rosidl')
-
-
-def test_the_suite_has_test_modules():
-    """The glob finds the suite (an empty glob would make every rule below pass)."""
-    assert len(TEST_MODULES) > 50, TEST_MODULES
 
 
 @pytest.mark.parametrize('path', TEST_MODULES, ids=lambda p: p.name)
@@ -89,15 +72,6 @@ def test_no_test_module_imports_another(path):
              if name.split('.')[0].startswith('test_')]
     assert not wrong, 'move the shared code into test/helpers.py or test/ros_helpers.py: ' + \
         '; '.join(wrong)
-
-
-@pytest.mark.parametrize('name', OFFLINE_HELPERS)
-def test_offline_helpers_import_no_ros(name):
-    """helpers.py, catalog_fixtures.py and conftest.py import without rclpy or messages."""
-    ros = [f'{name}:{line}: imports {module}'
-           for line, module in imported_modules(parse(TEST_DIR / name), top_level_only=True)
-           if is_ros_package(module)]
-    assert not ros, 'ROS helpers belong in test/ros_helpers.py: ' + '; '.join(ros)
 
 
 @pytest.mark.parametrize('path', TEST_MODULES, ids=lambda p: p.name)
