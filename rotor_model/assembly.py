@@ -8,12 +8,16 @@ is an input: each shaft's gyroscopic and circulatory terms are scaled by its
 ``speed_ratio`` and folded into ``G`` and ``Krd`` per rad/s of reference speed.
 """
 from dataclasses import dataclass, field
+from typing import Iterable, TYPE_CHECKING
 
 import numpy as np
 from rotor_model import components, elements
 from rotor_model.config import DIRECTIONS, station_of
 from rotor_model.errors import RotorModelError
 import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    from rotor_model.config import RigConfig
 
 _POSITION_TOL = 1e-9
 _FAMILY_OF_DIRECTION = {'y': 'lateral', 'rz': 'lateral', 'z': 'lateral', 'ry': 'lateral',
@@ -23,19 +27,19 @@ _FAMILY_OF_DIRECTION = {'y': 'lateral', 'rz': 'lateral', 'z': 'lateral', 'ry': '
 class DofMap:
     """Name every DOF: ``'<shaft>@<x local, m>:<dir>'`` or ``'<body>:<dir>'``."""
 
-    def __init__(self, names):
+    def __init__(self, names: Iterable[str]) -> None:
         """Build from the ordered list of DOF names."""
         self.names = list(names)
         self._index = {name: i for i, name in enumerate(self.names)}
 
-    def index(self, name):
+    def index(self, name: str) -> int:
         """Global index of DOF ``name``."""
         try:
             return self._index[name]
         except KeyError:
             raise RotorModelError(f'no DOF named {name!r}') from None
 
-    def __len__(self):
+    def __len__(self) -> int:
         """Return the number of DOF."""
         return len(self.names)
 
@@ -78,7 +82,7 @@ class RotorModel:
     body, ``node_x`` (n_nodes,) global axial position (m), ``node_shaft``.
     """
 
-    def __init__(self, config, extra_stations=()):
+    def __init__(self, config: 'RigConfig', extra_stations: Iterable[str] = ()) -> None:
         """Mesh and assemble ``config`` (a RigConfig), adding ``extra_stations`` as nodes."""
         self.config = config
         components.check_gear_speed_ratios(config)
@@ -190,7 +194,7 @@ class RotorModel:
         return tubes
 
     # -- stations and DOF -----------------------------------------------------
-    def node_of(self, station, path='station'):
+    def node_of(self, station: str, path: str = 'station') -> int:
         """Global node index of a shaft station string (must be a mesh node)."""
         shaft_name, where = station_of(station, path)
         shaft, x = self._resolve(shaft_name, where, path)
@@ -202,7 +206,7 @@ class RotorModel:
                                   f'as an extra station)')
         return first + j
 
-    def dof(self, station, direction):
+    def dof(self, station: str, direction: str) -> int:
         """
         Global DOF index at a shaft station or a body's CG, along ``direction``.
 
@@ -223,11 +227,11 @@ class RotorModel:
         return np.arange(base, base + 6)
 
     @property
-    def sensor_names(self):
+    def sensor_names(self) -> list[str]:
         """Names of the configured sensors."""
         return [s.name for s in self.config.sensors]
 
-    def sensor_probe(self, name):
+    def sensor_probe(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """
         Return (dofs (k,) int, weights (k,)): sensor ``name`` reads sum(weights * q[dofs]).
 
@@ -249,7 +253,7 @@ class RotorModel:
             return self._body_base[s.at] + used, row[used]
         raise RotorModelError(f'no sensor named {name!r}; sensors: {self.sensor_names}')
 
-    def sensor_dof(self, name):
+    def sensor_dof(self, name: str) -> int:
         """Global DOF index that sensor ``name`` measures (one DOF: not a body point)."""
         dofs, weights = self.sensor_probe(name)
         if dofs.size != 1 or weights[0] != 1.0:
@@ -324,7 +328,7 @@ class RotorModel:
         return components.mount_matrix(mount, self.config.materials, path)
 
     # -- system ---------------------------------------------------------------
-    def system(self, speed):
+    def system(self, speed: float) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
         """
         Return (M, C + Ω G, K + Ω K_rd) at reference speed ``speed`` (rad/s).
 
@@ -332,12 +336,12 @@ class RotorModel:
         """
         return self.M, (self.C + speed * self.G).tocsr(), (self.K + speed * self.Krd).tocsr()
 
-    def total_mass(self):
+    def total_mass(self) -> float:
         """Sum of translational mass along x (kg)."""
         ux = np.array([n.endswith(':x') for n in self.dofs.names], dtype=float)
         return float(ux @ (self.M @ ux))
 
 
-def build_model(config, extra_stations=()):
+def build_model(config: 'RigConfig', extra_stations: Iterable[str] = ()) -> RotorModel:
     """Assemble ``config`` (RigConfig) into a :class:`RotorModel`."""
     return RotorModel(config, extra_stations)

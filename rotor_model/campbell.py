@@ -9,19 +9,30 @@ order line f = order × N/60, each refined by one extra solve at the crossing;
 instability onsets the speeds where a tracked mode's damping ratio crosses zero.
 """
 import math
+from typing import Callable, Optional, Sequence, TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 from rotor_model import api684
+from rotor_model.errors import RotorModelError
 from rotor_model.modal import mac, modes, same_physical_mode
 from rotor_model.results import (
     CampbellResult,
     CriticalSpeed,
     Family,
     InstabilityOnset,
+    Mode,
     TrackedMode,
     Whirl,
 )
 from scipy.optimize import linear_sum_assignment
+
+if TYPE_CHECKING:
+    from rotor_model.assembly import RotorModel
+    from rotor_model.config import RigConfig
+
+# solve_at(mode_index, speed index, rpm) -> (Hz, ζ) of the mode continuing that track, or None
+SolveAt = Callable[[int, int, float], Optional[tuple[float, float]]]
 
 RPM = 60.0 / (2.0 * math.pi)
 _MARGIN_MODES = 4
@@ -33,7 +44,7 @@ GRID_STEP = 0.025             # default grid step, fraction of the operating max
 UNSTABLE_ZETA = -1e-6         # ζ below this is negative damping, not solver noise
 
 
-def default_speed_range(config) -> tuple[float, str]:
+def default_speed_range(config: 'RigConfig') -> tuple[float, str]:
     """
     Return (top of the default grid in rad/s, a sentence saying how it was chosen).
 
@@ -51,7 +62,7 @@ def default_speed_range(config) -> tuple[float, str]:
                                 f'{RANGE_FACTOR:.2f} x {source}')
 
 
-def default_speeds(config, count: int | None = None) -> np.ndarray:
+def default_speeds(config: 'RigConfig', count: Optional[int] = None) -> np.ndarray:
     """
     Return the default speed grid (rad/s), the one rule the CLI and model_node share.
 
@@ -65,27 +76,28 @@ def default_speeds(config, count: int | None = None) -> np.ndarray:
     return np.linspace(0.0, top, int(count))
 
 
-def track_modes(steps, count):
+def track_modes(steps: Sequence[Sequence[Mode]], count: int) -> list[list[Mode]]:
     """
     Order per-speed mode lists so that column j follows one physical mode.
 
     ``steps`` is a list (per speed) of Mode lists; returns a list (per speed)
     of ``count`` Modes, matched to the previous speed by MAC.
     """
-    tracked = [steps[0][:count]]
-    for current in steps[1:]:
+    tracked = [list(steps[0][:count])]
+    for i, current in enumerate(steps[1:], 1):
         previous = tracked[-1]
+        if len(current) < len(previous):
+            raise RotorModelError(f'track_modes: speed {i} has {len(current)} modes, fewer than '
+                                  f'the {len(previous)} tracked; solve as many at every speed')
         a = np.column_stack([m.shape for m in previous])
         b = np.column_stack([m.shape for m in current])
         fa = np.array([m.frequency_hz for m in previous])
         fb = np.array([m.frequency_hz for m in current])
         scale = np.maximum(fa[:, None], 1.0)
         cost = (1.0 - mac(a, b)) + 0.5 * np.abs(fa[:, None] - fb[None, :]) / scale
-        rows, cols = linear_sum_assignment(cost)
-        nxt = [None] * len(previous)
-        for r, c in zip(rows, cols):
-            nxt[r] = current[c]
-        tracked.append(nxt)
+        # Rows <= columns: every previous mode is assigned, rows in order (0, 1, ...).
+        _, cols = linear_sum_assignment(cost)
+        tracked.append([current[c] for c in cols])
     return tracked
 
 
@@ -104,7 +116,9 @@ def _keep_pairs(model, step, count):
         count = max(partners) + 1
 
 
-def campbell(model, speeds=None, count: int = 12, orders=None, progress=None) -> CampbellResult:
+def campbell(model: 'RotorModel', speeds: Optional[ArrayLike] = None, count: int = 12,
+             orders: Optional[Sequence[float]] = None,
+             progress: Optional[Callable[[int, int], object]] = None) -> CampbellResult:
     """
     Campbell diagram of ``model`` over reference ``speeds`` (rad/s).
 
@@ -122,18 +136,18 @@ def campbell(model, speeds=None, count: int = 12, orders=None, progress=None) ->
     if speeds is None:
         speeds = default_speeds(cfg)
         note = default_speed_range(cfg)[1]
-    speeds = np.asarray(speeds, dtype=float)
-    orders = list(orders) if orders else cfg.analysis_orders
+    grid = np.asarray(speeds, dtype=float)
+    analysis_orders = list(orders) if orders else cfg.analysis_orders
     steps = []
-    for i, speed in enumerate(speeds):
+    for i, speed in enumerate(grid):
         steps.append(modes(model, float(speed), count + _MARGIN_MODES))
         if progress:
-            progress(i + 1, len(speeds))
+            progress(i + 1, len(grid))
     # Overdamped roots can leave a speed with fewer oscillating modes than asked for.
     available = min(len(step) for step in steps)
     tracked = track_modes(steps, min(available,
                                      _keep_pairs(model, steps[0], min(count, available))))
-    mid = len(speeds) // 2
+    mid = len(grid) // 2
     result_modes = []
     for j in range(len(tracked[0])):
         column = [step[j] for step in tracked]
@@ -153,11 +167,12 @@ def campbell(model, speeds=None, count: int = 12, orders=None, progress=None) ->
     for j, t in enumerate(result_modes):
         t.index = j
     op = cfg.operating_range
-    op_rpm = (op.min * RPM, op.max * RPM) if op else (0.0, speeds[-1] * RPM)
-    rpm = speeds * RPM
-    result = CampbellResult(rpm, result_modes, orders, [], op_rpm, speed_range_note=note)
+    op_rpm = (op.min * RPM, op.max * RPM) if op else (0.0, grid[-1] * RPM)
+    rpm = grid * RPM
+    result = CampbellResult(rpm, result_modes, analysis_orders, [], op_rpm,
+                            speed_range_note=note)
 
-    def solve_at(mode_index, i, n_rpm):
+    def solve_at(mode_index: int, i: int, n_rpm: float) -> Optional[tuple[float, float]]:
         """Frequency (Hz) and ζ at ``n_rpm`` of the mode that continues track ``mode_index``."""
         found = [m for m in modes(model, n_rpm / RPM, count + _MARGIN_MODES) if not m.is_rigid]
         if not found:
@@ -172,7 +187,8 @@ def campbell(model, speeds=None, count: int = 12, orders=None, progress=None) ->
     return result
 
 
-def critical_speeds(result: CampbellResult, solve_at=None) -> list[CriticalSpeed]:
+def critical_speeds(result: CampbellResult,
+                    solve_at: Optional[SolveAt] = None) -> list[CriticalSpeed]:
     """
     Intersections of every tracked elastic mode with every order line.
 
@@ -201,7 +217,7 @@ def critical_speeds(result: CampbellResult, solve_at=None) -> list[CriticalSpeed
                 hi = (rpm[i + 1], mode.frequency_hz[i + 1], mode.damping_ratio[i + 1])
                 n_c, freq, zeta = _cross(lo, hi, order)
                 if solve_at is not None and 0.0 < t < 1.0:
-                    at = solve_at(mode.index, i if t < 0.5 else i + 1, n_c)
+                    at = solve_at(mode.index, int(i) if t < 0.5 else int(i) + 1, n_c)
                     if at is not None:
                         mid = (n_c, at[0], at[1])
                         inner = lo if (lo[1] - order * lo[0] / 60) * (at[0] - order * n_c / 60) \
@@ -226,7 +242,7 @@ def _cross(a, b, order):
     return tuple(x + t * (y - x) for x, y in zip(a, b))
 
 
-def mechanisms(model) -> str:
+def mechanisms(model: 'RotorModel') -> str:
     """
     Name what makes ``model`` non-conservative, so a mode can lose its damping.
 
@@ -246,7 +262,7 @@ def mechanisms(model) -> str:
     return ' + '.join(found) or 'no destabilising term found'
 
 
-def instability_onsets(model, result: CampbellResult) -> list[InstabilityOnset]:
+def instability_onsets(model: 'RotorModel', result: CampbellResult) -> list[InstabilityOnset]:
     """
     Onset speeds of every tracked mode of ``result`` whose damping ratio crosses zero.
 

@@ -17,6 +17,8 @@ mixture; :func:`modes` replaces each by a canonical basis — backward and
 forward circular whirl when the pair moves the shaft laterally, the y and z
 planes otherwise — so labels and shapes do not depend on CPU or BLAS.
 """
+from typing import Optional, Sequence, TYPE_CHECKING
+
 import numpy as np
 from rotor_model.api684 import UNDAMPED
 from rotor_model.errors import RotorModelError
@@ -25,6 +27,9 @@ import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 from threadpoolctl import ThreadpoolController
+
+if TYPE_CHECKING:
+    from rotor_model.assembly import RotorModel
 
 DENSE_LIMIT = 120          # DOF at or below which the inverted operator is solved densely
 RIGID_TOL = 0.05           # rad/s: |λ| below this is a rigid-body (zero) mode
@@ -96,7 +101,7 @@ def _shift(k, m):
     return -max(1e-2, 1e-3 * scale)
 
 
-def conditioning_warnings(model) -> list[str]:
+def conditioning_warnings(model: 'RotorModel') -> list[str]:
     """
     One line per DOF whose stiffness defeats double precision (empty when none does).
 
@@ -124,7 +129,8 @@ def conditioning_warnings(model) -> list[str]:
     return lines
 
 
-def eigen(model, speed: float = 0.0, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def eigen(model: 'RotorModel', speed: float = 0.0,
+          count: Optional[int] = None) -> tuple[np.ndarray, np.ndarray]:
     """
     Raw eigen-solution at reference speed ``speed`` (rad/s).
 
@@ -191,7 +197,7 @@ def _lateral_dofs(model):
     return np.arange(0, nshaft, 6), np.arange(2, nshaft, 6)
 
 
-def canonical_pair(model, shapes: np.ndarray) -> np.ndarray:
+def canonical_pair(model: 'RotorModel', shapes: np.ndarray) -> np.ndarray:
     """
     Canonical basis (ndof, k) of a degenerate eigenspace spanned by ``shapes`` (ndof, k).
 
@@ -241,7 +247,7 @@ def _mode(model, value, shape):
                 whirl, family, False, shape, energy)
 
 
-def modes(model, speed: float = 0.0, count: int | None = None) -> list[Mode]:
+def modes(model: 'RotorModel', speed: float = 0.0, count: Optional[int] = None) -> list[Mode]:
     """
     Modes at reference speed ``speed`` (rad/s), ordered as :data:`ORDERING` says.
 
@@ -285,14 +291,14 @@ def modes(model, speed: float = 0.0, count: int | None = None) -> list[Mode]:
     return result
 
 
-def orbit_profile(model, mode) -> np.ndarray:
+def orbit_profile(model: 'RotorModel', mode: Mode) -> np.ndarray:
     """Orbit size √(|v|² + |w|²) at each shaft node (n_shaft_nodes,): the same for any plane."""
     v_idx, w_idx = _lateral_dofs(model)
     shape = np.asarray(mode.shape)
     return np.hypot(np.abs(shape[v_idx]), np.abs(shape[w_idx]))
 
 
-def same_physical_mode(model, a, b) -> bool:
+def same_physical_mode(model: 'RotorModel', a: Mode, b: Mode) -> bool:
     """
     Return True when Modes ``a`` and ``b`` are the two members (planes, whirls) of one pair.
 
@@ -309,9 +315,9 @@ def same_physical_mode(model, a, b) -> bool:
     return float(mac(pa[:, None], pb[:, None])[0, 0]) >= PAIR_MAC
 
 
-def physical_modes(model, found) -> list[list]:
+def physical_modes(model: 'RotorModel', found: Sequence[Mode]) -> list[list[Mode]]:
     """Group a frequency-sorted Mode list into physical modes: [[a], [b, b_partner], ...]."""
-    groups: list[list] = []
+    groups: list[list[Mode]] = []
     for mode in found:
         if groups and len(groups[-1]) == 1 and same_physical_mode(model, groups[-1][0], mode):
             groups[-1].append(mode)
@@ -320,7 +326,7 @@ def physical_modes(model, found) -> list[list]:
     return groups
 
 
-def mac(a, b):
+def mac(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Modal assurance criterion matrix between shape sets a (n, p) and b (n, q): (p, q)."""
     num = np.abs(np.conj(a).T @ b) ** 2
     den = np.outer(np.sum(np.abs(a) ** 2, axis=0), np.sum(np.abs(b) ** 2, axis=0))
