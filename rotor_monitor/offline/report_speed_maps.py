@@ -135,15 +135,49 @@ def campbell_figure(result: 'ReplayResult') -> Figure:
     return fig
 
 
-def _sensor_grid(n: int, panel_height: float) -> tuple[Figure, np.ndarray, int]:
-    """Return (figure, axes (rows, cols), cols) of one panel per sensor, two per row."""
+def _mean_db(result: 'ReplayResult', amplitude_sum: np.ndarray, count: np.ndarray,
+             centres_rpm: np.ndarray) -> np.ma.MaskedArray:
+    """
+    Return the mean amplitude per speed bin in dB re 1 m/s^2, gaps filled or masked.
+
+    ``amplitude_sum`` (n_bins, n, n_channels) summed over ``count`` (n_bins,)
+    spectra per bin centred at ``centres_rpm`` (n_bins,); see :func:`fill_gaps`.
+    """
+    keep = count > 0
+    mean = np.zeros(amplitude_sum.shape)
+    mean[keep] = amplitude_sum[keep] / count[keep][:, None, None]
+    return fill_gaps(20 * np.log10(np.maximum(mean, 1e-6)), keep,
+                     speed_covered(result, centres_rpm))
+
+
+def _image_panels(rpm: np.ndarray, y: np.ndarray, db: np.ma.MaskedArray, channels: tuple,
+                  cmap: str, panel_height: float) -> tuple[Figure, list[Axes]]:
+    """
+    Return a figure of one image per sensor (two per row) and its panels.
+
+    ``db`` (n_rpm, n_y, n_channels) against ``rpm`` (n_rpm,) and ``y`` (n_y,);
+    the colour scale of each panel runs from its 5th percentile to its maximum.
+    """
+    n = len(channels)
     cols = 2 if n > 1 else 1
     rows = int(math.ceil(n / cols))
     fig = Figure(figsize=(7.5 * cols, panel_height * rows), constrained_layout=True)
     axes = fig.subplots(rows, cols, squeeze=False)
+    panels = []
+    for k, name in enumerate(channels):
+        ax = axes[k // cols][k % cols]
+        image = db[:, :, k]
+        finite = image.compressed()
+        low, high = (np.percentile(finite, 5), finite.max()) if finite.size else (-60, 0)
+        mesh = ax.pcolormesh(rpm, y, image.T, shading='nearest', cmap=_image_cmap(cmap),
+                             vmin=low, vmax=high)
+        fig.colorbar(mesh, ax=ax, pad=0.01, label='amplitude (dB re 1 m/s^2 peak)')
+        ax.set_title(name)
+        ax.set_xlabel('reference speed (rpm)')
+        panels.append(ax)
     for k in range(n, rows * cols):
         axes[k // cols][k % cols].axis('off')
-    return fig, axes, cols
+    return fig, panels
 
 
 def cascade_figure(result: 'ReplayResult') -> Figure | None:
@@ -152,29 +186,16 @@ def cascade_figure(result: 'ReplayResult') -> Figure | None:
     if cas.count is None or cas.amplitude_sum is None or cas.freqs_hz is None \
             or not cas.count.any():
         return None
-    keep = cas.count > 0
-    mean = np.zeros(cas.amplitude_sum.shape)
-    mean[keep] = cas.amplitude_sum[keep] / cas.count[keep][:, None, None]
     centres = 0.5 * (cas.edges_rpm[1:] + cas.edges_rpm[:-1])
-    db = fill_gaps(20 * np.log10(np.maximum(mean, 1e-6)), keep, speed_covered(result, centres))
+    db = _mean_db(result, cas.amplitude_sum, cas.count, centres)
+    fig, panels = _image_panels(centres, cas.freqs_hz, db, cas.channels, 'viridis', 4.8)
     rpm_range = data_rpm(result)
-    cmap = _image_cmap('viridis')
-    fig, axes, cols = _sensor_grid(len(cas.channels), 4.8)
-    for k, name in enumerate(cas.channels):
-        ax = axes[k // cols][k % cols]
-        image = db[:, :, k]
-        finite = image.compressed()
-        low = np.percentile(finite, 5) if finite.size else -60
-        mesh = ax.pcolormesh(centres, cas.freqs_hz, image.T, shading='nearest', cmap=cmap,
-                             vmin=low, vmax=finite.max() if finite.size else 0)
-        fig.colorbar(mesh, ax=ax, pad=0.01, label='amplitude (dB re 1 m/s^2 peak)')
+    for ax in panels:
         _campbell_overlay(ax, result, rpm_range)
         ax.set_xlim(*rpm_range)
         ax.set_ylim(0, float(cas.freqs_hz[-1]))
-        ax.set_title(f'{name}')
-        ax.set_xlabel('reference speed (rpm)')
         ax.set_ylabel('frequency (Hz)')
-    handles, labels = axes[0][0].get_legend_handles_labels()
+    handles, labels = panels[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc='outside lower center', ncol=4, fontsize=8,
                facecolor='#263238', labelcolor='white')
     fig.suptitle('Cascade of spectra against speed; grey: speeds with no spectrum')
@@ -184,26 +205,13 @@ def cascade_figure(result: 'ReplayResult') -> Figure | None:
 def order_map_figure(result: 'ReplayResult') -> Figure | None:
     """Return the order map (order spectrum against speed) of every sensor, or None."""
     om = result.order_map
-    if om is None or om.amplitude_sum is None or (om.count > 0).sum() < 2:
+    if om is None or om.amplitude_sum is None or om.orders is None or (om.count > 0).sum() < 2:
         return None
-    keep = om.count > 0
-    first, last = np.flatnonzero(keep)[[0, -1]]
-    mean = np.zeros(om.amplitude_sum.shape)
-    mean[keep] = om.amplitude_sum[keep] / om.count[keep][:, None, None]
-    db = fill_gaps(20 * np.log10(np.maximum(mean, 1e-6)), keep,
-                   speed_covered(result, om.bins.centres_rpm))[first:last + 1]
+    first, last = np.flatnonzero(om.count > 0)[[0, -1]]
+    db = _mean_db(result, om.amplitude_sum, om.count, om.bins.centres_rpm)[first:last + 1]
     rpm = om.bins.centres_rpm[first:last + 1]
-    cmap = _image_cmap('magma')
-    fig, axes, cols = _sensor_grid(len(om.channels), 4.2)
-    for k, name in enumerate(om.channels):
-        ax = axes[k // cols][k % cols]
-        image = db[:, :, k]
-        finite = image.compressed()
-        mesh = ax.pcolormesh(rpm, om.orders, image.T, shading='nearest', cmap=cmap,
-                             vmin=np.percentile(finite, 5), vmax=finite.max())
-        fig.colorbar(mesh, ax=ax, pad=0.01, label='amplitude (dB re 1 m/s^2 peak)')
-        ax.set_title(name)
-        ax.set_xlabel('reference speed (rpm)')
+    fig, panels = _image_panels(rpm, om.orders, db, om.channels, 'magma', 4.2)
+    for ax in panels:
         ax.set_ylabel('order')
     fig.suptitle('Order map: order spectrum against speed; grey: speeds with no data')
     return fig
