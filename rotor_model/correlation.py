@@ -180,13 +180,14 @@ def correlate(model, measured: list, input_dof: str, outputs: list, speed_rad_s:
             model_peak[explained], mode_hz, max_error_pct, mac=shapes).predicted_for().items()}
     pairs, unpaired = [], []
     for g, group in enumerate(groups):
-        fm = float(np.median(group['fm']))
+        measured_hz = float(np.median(group['fm']))
         if g not in to_mode:
-            unpaired.append(fm)
+            unpaired.append(measured_hz)
             continue
         mode = flexible[to_mode[g]]
-        pairs.append(PeakPair(fm, float(model_peak[g]), float(mode.frequency_hz),
-                              100.0 * (mode.frequency_hz - fm) / fm, int(mode.index),
+        pairs.append(PeakPair(measured_hz, float(model_peak[g]), float(mode.frequency_hz),
+                              100.0 * (mode.frequency_hz - measured_hz) / measured_hz,
+                              int(mode.index),
                               mode.family, mode.whirl, sorted(set(group['outputs']))))
     return CorrelationResult(
         kind=kind, speed_rpm=round(float(speed_rad_s) * 30 / np.pi, 9),
