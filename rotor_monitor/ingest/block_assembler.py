@@ -27,9 +27,16 @@ measured right. Gaps (missing frames), duplicates and out-of-order frames
 """
 from dataclasses import asdict, dataclass
 
+import can
 import numpy as np
 from rotor_model.errors import ConfigError
-from rotor_monitor.ingest.can_codec import FRAME_FAULTS, FrameError, SampleFrame, TachReading
+from rotor_monitor.ingest.can_codec import (
+    FRAME_FAULTS,
+    FrameError,
+    RigCodec,
+    SampleFrame,
+    TachReading,
+)
 from rotor_monitor.records import SpeedSample, VibrationBlock
 
 # Fraction of a late frame's timing residual fed back into the sample clock per frame.
@@ -71,12 +78,12 @@ class IngestCounters:
     bus_errors: int = 0
     reconnects: int = 0
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, int]:
         """Return the counts as an ordered dict name -> int."""
         return asdict(self)
 
     @property
-    def dropped(self):
+    def dropped(self) -> int:
         """Frames received but not used (faults, duplicates, out of order)."""
         return sum(getattr(self, kind) for kind in FRAME_FAULTS) + self.duplicates + \
             self.out_of_order
@@ -173,8 +180,8 @@ class BlockAssembler:
     every shaft read within the timeout, in map order.
     """
 
-    def __init__(self, codec, block_size=1024, frame_id='rig', resync_tolerance_s=0.05,
-                 speed_timeout_s=0.5):
+    def __init__(self, codec: RigCodec, block_size: int = 1024, frame_id: str = 'rig',
+                 resync_tolerance_s: float = 0.05, speed_timeout_s: float = 0.5) -> None:
         if block_size < 1:
             raise ConfigError(f'block_size {block_size}: must be >= 1 sample')
         self.codec = codec
@@ -184,11 +191,11 @@ class BlockAssembler:
         self.speed_timeout_ns = speed_timeout_s * 1e9
         self.counters = IngestCounters()
         self.last_fault = ''
-        self._groups = {}
-        self._tach = {}
+        self._groups: dict[str, _GroupStream] = {}
+        self._tach: dict[str, TachReading] = {}
         self._reference = codec.shafts[0] if codec.shafts else None
 
-    def feed(self, msg):
+    def feed(self, msg: can.Message) -> list[VibrationBlock | SpeedSample]:
         """
         Consume one python-can Message; return the records it completes.
 
@@ -205,7 +212,7 @@ class BlockAssembler:
                 counters.bus_off += 1
             self.last_fault = str(err)
             return []
-        out = []
+        out: list[VibrationBlock | SpeedSample] = []
         for reading in readings:
             if isinstance(reading, SampleFrame):
                 out.extend(self._samples(reading))
@@ -213,13 +220,13 @@ class BlockAssembler:
                 out.extend(self._speed(reading))
         return out
 
-    def flush(self):
+    def flush(self) -> list[VibrationBlock]:
         """Publish every partial block (end of a replay); return them."""
         blocks = [b for group in self._groups.values() for b in group.flush()]
         self.counters.blocks += len(blocks)
         return blocks
 
-    def note_bus_error(self, bus_off=False):
+    def note_bus_error(self, bus_off: bool = False) -> None:
         """Count a bus error reported by the interface (and whether it was bus-off)."""
         self.counters.bus_errors += 1
         self.counters.bus_off += int(bool(bus_off))

@@ -7,13 +7,16 @@ replay file ends the replay with the error kept for diagnostics; bad
 traffic is counted by the assembler. Nothing in here raises to the caller
 while running, so a node built on it never dies on bad data.
 """
+from collections.abc import Callable
 from dataclasses import dataclass
 import threading
 import time
+from typing import Optional
 
 import can
+from rotor_monitor.ingest.block_assembler import BlockAssembler, IngestCounters
 from rotor_monitor.ingest.can_codec import FRAME_FAULTS
-from rotor_monitor.ingest.sources import SourceError
+from rotor_monitor.ingest.sources import Source, SourceError
 from rotor_monitor.records import SpeedSample, VibrationBlock
 
 RUNNING = 'running'
@@ -22,7 +25,7 @@ FINISHED = 'finished'
 FAILED = 'failed'
 
 
-def nothing_used(source, assembler) -> str:
+def nothing_used(source: Source, assembler: BlockAssembler) -> str:
     """
     Return the one line for a replay that gave no record: what it held, what the DBC maps.
 
@@ -46,7 +49,7 @@ class Backoff:
     first_s: float = 0.5
     max_s: float = 10.0
 
-    def delay(self, attempt):
+    def delay(self, attempt: int) -> float:
         """Return the wait (s) before reconnect ``attempt`` (1, 2, ...)."""
         return min(self.max_s, self.first_s * 2.0 ** max(0, attempt - 1))
 
@@ -63,8 +66,12 @@ class IngestPump:
     ``error`` the last problem in words.
     """
 
-    def __init__(self, open_source, assembler, on_speed, on_vibration, on_time=None,
-                 log=None, backoff=Backoff()):
+    def __init__(self, open_source: Callable[[], Source], assembler: BlockAssembler,
+                 on_speed: Callable[[SpeedSample], object],
+                 on_vibration: Callable[[VibrationBlock], object],
+                 on_time: Optional[Callable[[int], object]] = None,
+                 log: Optional[Callable[[str], object]] = None,
+                 backoff: Backoff = Backoff()) -> None:
         self.open_source = open_source
         self.assembler = assembler
         self.on_speed = on_speed
@@ -74,20 +81,20 @@ class IngestPump:
         self.backoff = backoff
         self.state = RECONNECTING
         self.error = ''
-        self.last_item_wall = None
-        self.source = None
+        self.last_item_wall: Optional[float] = None
+        self.source: Optional[Source] = None
         self._attempt = 0
         self._retry_at = 0.0
         self.records = 0
         self._stop = threading.Event()
-        self._thread = None
+        self._thread: Optional[threading.Thread] = None
 
     @property
-    def counters(self):
+    def counters(self) -> IngestCounters:
         """Return the assembler's IngestCounters."""
         return self.assembler.counters
 
-    def step(self, timeout=0.1, batch=256):
+    def step(self, timeout: float = 0.1, batch: int = 256) -> bool:
         """
         Handle up to ``batch`` items, waiting at most ``timeout`` s for the first.
 
@@ -95,29 +102,30 @@ class IngestPump:
         """
         if self.state in (FINISHED, FAILED):
             return False
-        if self.source is None and not self._connect(timeout):
+        source = self.source if self.source is not None else self._connect(timeout)
+        if source is None:
             return self.state not in (FINISHED, FAILED)
         try:
             for i in range(batch):
-                item = self.source.recv(timeout if i == 0 else 0.0)
+                item = source.recv(timeout if i == 0 else 0.0)
                 if item is None:
                     break
                 self._handle(item)
-            if self.source.finished:
+            if source.finished:
                 self._end_of_replay()
         except SourceError as err:
             self._finish(FAILED, str(err))
         except (can.CanError, OSError) as err:
             text = str(err)
-            if self.source.replay:  # a recording does not come back by reconnecting
-                self._finish(FAILED, f'replay stopped: {self.source.name}: {text}')
+            if source.replay:  # a recording does not come back by reconnecting
+                self._finish(FAILED, f'replay stopped: {source.name}: {text}')
                 return False
             self.assembler.note_bus_error(bus_off='bus off' in text.lower()
                                           or 'bus-off' in text.lower())
-            self._drop_source(f'bus error on {self.source.name}: {text}')
+            self._drop_source(f'bus error on {source.name}: {text}')
         except Exception as err:  # noqa: B902 - a third-party reader or decoder: never die
-            text = f'{self.source.name}: {type(err).__name__}: {str(err)[:300]}'
-            if self.source.replay:
+            text = f'{source.name}: {type(err).__name__}: {str(err)[:300]}'
+            if source.replay:
                 self._finish(FAILED, f'replay stopped: {text}')
             else:
                 self._drop_source(f'unexpected error on {text}')
@@ -154,34 +162,36 @@ class IngestPump:
         else:
             self._finish(FAILED, nothing_used(self.source, self.assembler))
 
-    def _connect(self, timeout):
+    def _connect(self, timeout: float) -> Optional[Source]:
+        """Open the source unless waiting to retry; return it, or None if not open."""
         now = time.monotonic()
         if now < self._retry_at:
             time.sleep(min(timeout, self._retry_at - now))
-            return False
+            return None
         try:
-            self.source = self.open_source()
+            source = self.open_source()
         except SourceError as err:
             self._finish(FAILED, str(err))
-            return False
+            return None
         except (can.CanError, OSError, ValueError) as err:
             self._attempt += 1
             self._retry_at = now + self.backoff.delay(self._attempt)
             self.error = f'cannot open the source: {err}; retry in ' \
                 f'{self._retry_at - now:.1f} s'
             self.log(self.error)
-            return False
+            return None
         except Exception as err:  # noqa: B902 - a source that cannot be opened at all
             self._finish(FAILED, f'cannot open the source: {type(err).__name__}: '
                                  f'{str(err)[:300]}')
-            return False
+            return None
+        self.source = source
         if self._attempt:
             self.assembler.counters.reconnects += 1
-            self.log(f'reconnected to {self.source.name}')
+            self.log(f'reconnected to {source.name}')
         self._attempt = 0
         self.state = RUNNING
         self.error = ''
-        return True
+        return source
 
     def _drop_source(self, text):
         self._close()
@@ -206,17 +216,17 @@ class IngestPump:
                 pass
             self.source = None
 
-    def run(self):
+    def run(self) -> None:
         """Step until stopped or done (the body of the ingest thread)."""
         while not self._stop.is_set() and self.step():
             pass
 
-    def start(self):
+    def start(self) -> None:
         """Run in a daemon thread."""
-        self._thread = threading.Thread(target=self.run, name='ingest', daemon=True)
-        self._thread.start()
+        self._thread = thread = threading.Thread(target=self.run, name='ingest', daemon=True)
+        thread.start()
 
-    def stop(self, timeout=2.0):
+    def stop(self, timeout: float = 2.0) -> None:
         """Stop the thread and close the source."""
         self._stop.set()
         if self._thread is not None:
@@ -224,7 +234,7 @@ class IngestPump:
         self._close()
 
     @property
-    def done(self):
+    def done(self) -> bool:
         """Return whether a replay has finished or failed."""
         return self.state in (FINISHED, FAILED)
 
