@@ -17,16 +17,26 @@ O(nnz + n_freq·n_out), never ndof × ndof × n_freq. Ω is the running
 or one value per frequency point (synchronous unbalance response).
 """
 from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Optional, Sequence, TYPE_CHECKING, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 from rotor_model.errors import RotorModelError
 from scipy.signal import find_peaks
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+if TYPE_CHECKING:
+    from rotor_model import config
+    from rotor_model.assembly import RotorModel
+
 FRF_KINDS = ('receptance', 'mobility', 'accelerance')
 FRF_UNITS = {'receptance': 'm/N', 'mobility': 'm/s/N', 'accelerance': 'm/s^2/N'}
 METHODS = ('direct', 'modal')
+# A DOF as the user names it: index, sensor name or 'STATION:DIR' (see resolve_dof).
+DofSpec = Union[int, np.integer, str]
+# Outputs: a sequence of DofSpec, or an output matrix (n_out, ndof) sparse.
+Outputs = Union[Sequence[DofSpec], sp.spmatrix]
 
 
 @dataclass(frozen=True)
@@ -41,7 +51,7 @@ class SpeedTerms:
 
     G: sp.spmatrix
     Krd: sp.spmatrix
-    speed_rad_s: object = 0.0
+    speed_rad_s: Union[float, np.ndarray] = 0.0
 
 
 @dataclass(frozen=True)
@@ -92,7 +102,7 @@ def _check_inputs(M, force, freqs_rad_s, outputs):
     return force, freqs, selection_matrix(outputs, ndof)
 
 
-def selection_matrix(dofs, ndof):
+def selection_matrix(dofs: ArrayLike, ndof: int) -> sp.csr_matrix:
     """Return the output matrix (n, ndof) CSR that picks DOF ``dofs`` (n,) int."""
     dofs = np.asarray(dofs, dtype=int)
     return sp.csr_matrix((np.ones(dofs.size), (np.arange(dofs.size), dofs)),
@@ -110,8 +120,10 @@ def _speeds(speed_terms, n_freq):
             f'shape {np.shape(speed_terms.speed_rad_s)}') from None
 
 
-def harmonic_response(M, C, K, force, freqs_rad_s, outputs, speed_terms=None,
-                      method='direct', n_modes=None):
+def harmonic_response(M: sp.spmatrix, C: sp.spmatrix, K: sp.spmatrix, force: ArrayLike,
+                      freqs_rad_s: ArrayLike, outputs: Union[ArrayLike, sp.spmatrix],
+                      speed_terms: Optional[SpeedTerms] = None, method: str = 'direct',
+                      n_modes: Optional[int] = None) -> np.ndarray:
     """
     Steady-state response at ``outputs`` to one harmonic load vector.
 
@@ -187,7 +199,7 @@ def _modal_response(M, C, K, G, Krd, force, freqs, speeds, outputs, n_modes):
     return response
 
 
-def convert_kind(receptance, freqs_rad_s, kind):
+def convert_kind(receptance: np.ndarray, freqs_rad_s: ArrayLike, kind: str) -> np.ndarray:
     """
     Convert a receptance (n_freq, ...) to ``kind`` at ω (n_freq,) in rad/s.
 
@@ -203,7 +215,7 @@ def convert_kind(receptance, freqs_rad_s, kind):
     return receptance
 
 
-def resolve_dof(model, spec):
+def resolve_dof(model: 'RotorModel', spec: DofSpec) -> tuple[np.ndarray, np.ndarray]:
     """
     Return (dofs (k,), weights (k,)) that ``spec`` reads: sum(weights * q[dofs]).
 
@@ -226,7 +238,7 @@ def resolve_dof(model, spec):
     return np.array([model.dof(station.strip(), direction.strip())]), np.ones(1)
 
 
-def output_matrix(model, specs):
+def output_matrix(model: 'RotorModel', specs: Outputs) -> sp.csr_matrix:
     """
     Return the output matrix (n_out, ndof) CSR of ``specs`` (see :func:`resolve_dof`).
 
@@ -245,7 +257,7 @@ def output_matrix(model, specs):
                          shape=(len(rows), model.ndof))
 
 
-def stations_of(config, specs):
+def stations_of(config: 'config.RigConfig', specs: Iterable[DofSpec]) -> list[str]:
     """
     Shaft stations named by 'STATION:DIR' specs (not sensor names).
 
@@ -264,8 +276,9 @@ def stations_of(config, specs):
     return found
 
 
-def frf(model, input_dof, output_dofs, freqs_hz, speed_rad_s=0.0, kind='receptance',
-        method='direct', n_modes=None):
+def frf(model: 'RotorModel', input_dof: DofSpec, output_dofs: Outputs, freqs_hz: ArrayLike,
+        speed_rad_s: float = 0.0, kind: str = 'receptance', method: str = 'direct',
+        n_modes: Optional[int] = None) -> np.ndarray:
     """
     Frequency response functions of a built model at a fixed running speed.
 
@@ -289,7 +302,7 @@ def frf(model, input_dof, output_dofs, freqs_hz, speed_rad_s=0.0, kind='receptan
     return convert_kind(H, omega, kind)
 
 
-def shaft_speed_ratio(model, station):
+def shaft_speed_ratio(model: 'RotorModel', station: str) -> float:
     """Speed ratio (shaft speed / reference speed) of the shaft a station lies on."""
     shaft = str(station).split('@', 1)[0].strip()
     for s in model.config.shafts:
@@ -301,7 +314,8 @@ def shaft_speed_ratio(model, station):
         f'(shafts: {names}); an unbalance sits on a rotating shaft station "shaft@position"')
 
 
-def unbalance_force(model, station, me_kg_m, phase_rad, speed_rad_s=1.0):
+def unbalance_force(model: 'RotorModel', station: str, me_kg_m: float, phase_rad: float,
+                    speed_rad_s: float = 1.0) -> np.ndarray:
     """
     Return the synchronous unbalance load phasor (ndof,) complex in N at one speed.
 
@@ -336,8 +350,11 @@ def _as_unbalance(item):
     return Unbalance(str(station), float(me), float(phase[0]) if phase else 0.0)
 
 
-def unbalance_response(model, unbalances, speeds_rad_s, output_dofs, method='direct',
-                       n_modes=None):
+def unbalance_response(model: 'RotorModel',
+                       unbalances: Iterable[Union[Unbalance, 'config.Unbalance',
+                                                  Mapping[str, Any], Sequence[Any]]],
+                       speeds_rad_s: ArrayLike, output_dofs: Outputs, method: str = 'direct',
+                       n_modes: Optional[int] = None) -> np.ndarray:
     """
     Return the synchronous response (n_speed, n_out) complex in m to unbalances.
 
@@ -374,7 +391,9 @@ def unbalance_response(model, unbalances, speeds_rad_s, output_dofs, method='dir
     return x * (omega ** 2)[:, None]
 
 
-def pick_peaks(x, magnitude, prominence_db=6.0, floor_db=None, refine=True):
+def pick_peaks(x: ArrayLike, magnitude: ArrayLike, prominence_db: float = 6.0,
+               floor_db: Optional[float] = None,
+               refine: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """
     Resonance peaks of a magnitude curve by prominence (scipy.signal.find_peaks).
 
@@ -401,7 +420,7 @@ def pick_peaks(x, magnitude, prominence_db=6.0, floor_db=None, refine=True):
     return xp, idx
 
 
-def half_power_points(x, amplitude, index):
+def half_power_points(x: ArrayLike, amplitude: ArrayLike, index: int) -> tuple[float, float]:
     """
     Half-power abscissae (x1, x2) around the peak ``amplitude[index]``.
 
@@ -424,7 +443,7 @@ def half_power_points(x, amplitude, index):
     return x1, x2
 
 
-def amplification_factor_half_power(x, amplitude, index):
+def amplification_factor_half_power(x: ArrayLike, amplitude: ArrayLike, index: int) -> float:
     """
     Return the API 684 amplification factor N_c / (N2 − N1) of the peak at ``index``.
 
@@ -454,7 +473,9 @@ class ResponsePeak:
     actual_margin_pct: float
 
 
-def response_peaks(speeds_rpm, response, operating_range_rpm=None, prominence_db=3.0):
+def response_peaks(speeds_rpm: ArrayLike, response: ArrayLike,
+                   operating_range_rpm: Optional[tuple[float, float]] = None,
+                   prominence_db: float = 3.0) -> list[ResponsePeak]:
     """
     Peaks of |response| (n_speed,) against speed (rpm) with AF and separation margins.
 

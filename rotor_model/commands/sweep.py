@@ -245,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
     values = parse_values(args.values, args.spacing)
     freq_hz = _frf_request(args)
     speed = args.speed / RPM_PER_RAD_S
-    stations = ()
+    stations: list[str] = []
     if freq_hz is not None:
         stations = stations_of(studies.load_config(document), [args.input, args.output])
     result = studies.sweep(document, args.param, values, speed, args.count,
