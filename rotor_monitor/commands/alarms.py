@@ -14,14 +14,16 @@ and exits (for scripts); ``--duration`` stops after that many seconds.
 Without a terminal (a pipe, a log file) the changes are printed one per
 line and the final table at the end, without colour.
 """
+import argparse
 import math
 import sys
 import time
+from typing import Any
 
 from rotor_monitor.alarms.console import AlarmBoard, print_changes, render, ros_namespace, watch
 
 
-def register(sub) -> None:
+def register(sub: Any) -> None:
     """Add the ``alarms`` subcommand."""
     p = sub.add_parser('alarms', help='operator console: alarm levels, first-out, nearest '
                        'critical, events (no ros2 CLI needed)',
@@ -39,7 +41,7 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """Watch the topics until Ctrl-C, ``--duration`` or (``--once``) the first alarm array."""
     namespace = ros_namespace(args.namespace)
     import rclpy

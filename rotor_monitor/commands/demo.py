@@ -30,6 +30,7 @@ not hidden either. The summary says how late the sending ran and how often
 it moved on, how old the analysed data was, and every STALE period (count,
 total, longest) of each source after its data had come.
 """
+import argparse
 import os
 import random
 import shutil
@@ -37,6 +38,12 @@ import subprocess
 import sys
 import threading
 import time
+from typing import Any, TextIO, TYPE_CHECKING
+
+if TYPE_CHECKING:  # the command imports its heavy parts when it runs
+    import can
+    from rotor_monitor.ingest.can_codec import ChannelMap
+    from rotor_monitor.records import Prediction
 
 # Keep DDS and Rerun on this host unless the user set them (read at rclpy.init).
 HOST_ONLY = {
@@ -58,7 +65,7 @@ DEMO_STALE_TIMEOUT_S = 3.0
 DEMO_MAX_LAG_S = DEMO_STALE_TIMEOUT_S / 3.0
 
 
-def register(subparsers):
+def register(subparsers: Any) -> None:
     """Add the ``demo`` sub-command."""
     from rotor_monitor.commands.simulate import add_simulation_arguments
     from rotor_monitor.sim.simulator import PROFILE_HELP
@@ -83,13 +90,13 @@ def register(subparsers):
     parser.set_defaults(func=handler)
 
 
-def display_available():
+def display_available() -> bool:
     """Return whether a graphical display is there to open the Rerun viewer on."""
     return bool(os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')) and \
         not os.environ.get('CI')
 
 
-def print_critical_speeds(prediction, out=sys.stdout):
+def print_critical_speeds(prediction: 'Prediction', out: TextIO = sys.stdout) -> None:
     """Print the predicted critical speeds as a table (rpm, Hz, order, mode, margins)."""
     print(f'Predicted critical speeds of {prediction.rig!r} '
           f'({len(prediction.critical_speeds)}):', file=out)
@@ -102,7 +109,7 @@ def print_critical_speeds(prediction, out=sys.stdout):
     out.flush()
 
 
-def check_outputs(args):
+def check_outputs(args: argparse.Namespace) -> None:
     """Refuse, before the run, a --bag or --report the post-test replay could not write."""
     from pathlib import Path
 
@@ -117,7 +124,7 @@ def check_outputs(args):
         raise RotorModelError(f'--report {report}: exists and is not a directory')
 
 
-def handler(args):
+def handler(args: argparse.Namespace) -> int:
     """Run the demo; return 0 when it ran to the end."""
     check_outputs(args)
     for key, value in HOST_ONLY.items():
@@ -126,6 +133,7 @@ def handler(args):
     from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rotor_monitor.alarms.console import AlarmBoard, format_change, watch
     from rotor_monitor.commands.simulate import (
@@ -148,25 +156,28 @@ def handler(args):
     channel = f'rotor-monitor-demo-{os.getpid()}'
     rrd = os.path.abspath(args.rrd)
     rclpy.init()
-    nodes = []
+    nodes: list[Node] = []  # destroyed in reverse order
     # One executor thread: it runs every ready callback of a wake-up in turn. With several
     # threads, the comparator's busy (mutually exclusive) callback group made them skip its
     # vibration callback while 100 Hz speed messages kept it busy: vibration went stale.
     executor = SingleThreadedExecutor()
     # No parameter services in this one-process demo: rclpy's executor rescans every
     # service of every node on each wake-up (most of the CPU of the process).
-    lean = {'start_parameter_services': False}
+    lean: dict[str, Any] = {'start_parameter_services': False}
     try:
-        nodes.append(ModelNode(**lean, parameter_overrides=[
-            Parameter('config', value=os.path.abspath(args.config))]))
-        print_critical_speeds(nodes[0].prediction)
+        model = ModelNode(**lean, parameter_overrides=[
+            Parameter('config', value=os.path.abspath(args.config))])
+        nodes.append(model)
+        print_critical_speeds(model.prediction)
         # Alarms every 0.1 s so the terminal sees each critical-speed event of a fast run-up.
-        nodes.append(ComparatorNode(**lean, parameter_overrides=[
+        comparing = ComparatorNode(**lean, parameter_overrides=[
             Parameter('rerun_save_path', value=rrd), Parameter('alarm_period_s', value=0.1),
-            Parameter('stale_timeout_s', value=DEMO_STALE_TIMEOUT_S)]))
-        nodes.append(IngestNode(**lean, parameter_overrides=[
+            Parameter('stale_timeout_s', value=DEMO_STALE_TIMEOUT_S)])
+        nodes.append(comparing)
+        ingest = IngestNode(**lean, parameter_overrides=[
             Parameter('channel', value=channel), Parameter('fd', value=True),
-            *[Parameter(k, value=v) for k, v in ingest_parameters(channel_map).items()]]))
+            *[Parameter(k, value=v) for k, v in ingest_parameters(channel_map).items()]])
+        nodes.append(ingest)
         listener = rclpy.create_node('demo_terminal', **lean)
         nodes.append(listener)
         board, start = AlarmBoard(), [time.time_ns()]
@@ -183,7 +194,7 @@ def handler(args):
             executor.add_node(node)
         threading.Thread(target=executor.spin, daemon=True).start()
         end = time.monotonic() + 30.0
-        while nodes[1].comparator.prediction is None and time.monotonic() < end:
+        while comparing.comparator.prediction is None and time.monotonic() < end:
             time.sleep(0.05)
         frames = run_frames(run, codec, 0.0, simulator.config)
         print(f'Run-up: {len(frames)} CAN frames over '
@@ -198,8 +209,8 @@ def handler(args):
             bus.shutdown()
         time.sleep(1.5)
         board.finish()
-        counters = nodes[2].pump.counters
-        comparator = nodes[1].comparator
+        counters = ingest.pump.counters
+        comparator = comparing.comparator
     finally:
         executor.shutdown()
         for node in reversed(nodes):
@@ -235,7 +246,8 @@ def handler(args):
     return 0
 
 
-def post_test_replay(args, frames, channel_map):
+def post_test_replay(args: argparse.Namespace, frames: 'list[can.Message]',
+                     channel_map: 'ChannelMap') -> None:
     """Save the sent frames as a bag (as a CAN logger would) and replay it into a report."""
     from pathlib import Path
 

@@ -10,18 +10,20 @@ The frames go through config/rig.dbc with the channel map of
 sensors on ACCEL_FD channel ids in config order); the ingest parameters
 for the same map are printed, so the ingest node reads the run unchanged.
 """
+import argparse
 from dataclasses import dataclass
 import errno
 import math
 import sys
 import threading
 import time
+from typing import Any
 
 import can
 from rotor_model.errors import RotorModelError
 from rotor_model.units import parse_quantity
 from rotor_monitor.ingest.block_assembler import BlockAssembler
-from rotor_monitor.ingest.can_codec import RigCodec
+from rotor_monitor.ingest.can_codec import ChannelMap, RigCodec
 from rotor_monitor.ros.bag_writer import BagRecorder
 from rotor_monitor.shipped import config_path
 from rotor_monitor.sim.simulator import (
@@ -36,7 +38,7 @@ from rotor_monitor.sim.simulator import (
 FILE_START_TIME_S = 1767225600.0
 
 
-def percent(text):
+def percent(text: str | float) -> float:
     """Return '5%', '0.05' or '-3 %' as a fraction (0.05, 0.05, -0.03)."""
     text = str(text).strip()
     try:
@@ -46,7 +48,7 @@ def percent(text):
                               'percentage (5%)') from None
 
 
-def add_simulation_arguments(parser):
+def add_simulation_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options that define a simulated run (shared with ``demo``)."""
     parser.add_argument('--config', default=config_path('example_rig.yaml'),
                         help='rig config YAML (default: the example rig)')
@@ -67,7 +69,7 @@ def add_simulation_arguments(parser):
                              'm/s^2 or a unit string (default 0.05 m/s^2)')
 
 
-def build_simulation(args):
+def build_simulation(args: argparse.Namespace) -> tuple[RigSimulator, RigCodec, ChannelMap]:
     """Return (RigSimulator, RigCodec, ChannelMap) for parsed ``args``."""
     rate = parse_quantity(args.sample_rate, 'Hz', '--sample-rate')
     excitation = Excitation(
@@ -80,7 +82,7 @@ def build_simulation(args):
     return simulator, codec, channel_map
 
 
-def ingest_parameters(channel_map):
+def ingest_parameters(channel_map: ChannelMap) -> dict[str, Any]:
     """Return the ingest_node parameters (dict) that read this channel map."""
     return {
         'speed_channels': [f'{s}={m}' for s, m, _ in channel_map.speeds],
@@ -116,7 +118,7 @@ class Pacing:
         return line
 
 
-def send_frames(bus: can.BusABC, frames: list, rate: float = 1.0,
+def send_frames(bus: can.BusABC, frames: list[can.Message], rate: float = 1.0,
                 stop: threading.Event | None = None, max_lag_s: float = math.inf,
                 pacing: Pacing | None = None) -> int:
     """
@@ -183,7 +185,7 @@ def socketcan_hint(channel: str, err: BaseException) -> str:
 def open_bus(spec: str, fd: bool = True) -> can.BusABC:
     """Open 'INTERFACE[:CHANNEL]' (e.g. 'virtual', 'virtual:cell3', 'socketcan:can0')."""
     interface, _, channel = spec.partition(':')
-    kwargs = {'preserve_timestamps': True} if interface == 'virtual' else {}
+    kwargs: dict[str, Any] = {'preserve_timestamps': True} if interface == 'virtual' else {}
     try:
         return can.Bus(interface=interface, channel=channel or 'rig', fd=fd, **kwargs)
     except (can.CanError, OSError, ValueError, ImportError) as err:
@@ -192,7 +194,7 @@ def open_bus(spec: str, fd: bool = True) -> can.BusABC:
         raise RotorModelError(f'--bus {spec!r}: {reason}') from None
 
 
-def handler(args):
+def handler(args: argparse.Namespace) -> int:
     """Run ``rotor-monitor simulate``; return the exit status."""
     try:
         simulator, codec, channel_map = build_simulation(args)
@@ -244,7 +246,7 @@ def handler(args):
     return 0
 
 
-def register(subparsers):
+def register(subparsers: Any) -> None:
     """Add the ``simulate`` sub-command."""
     parser = subparsers.add_parser(
         'simulate', help='simulate a rig run as CAN frames (bus, CAN log or bag)',

@@ -8,16 +8,19 @@ map to node parameters; ``--params-file`` takes the usual ROS 2 YAML
 (node-name sections, e.g. config/model_node.yaml), and ``--namespace``
 puts every topic under the test cell's namespace.
 """
+import argparse
 import math
 import os
 import re
 import sys
 import time
+from typing import Any
 
 import rclpy
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.validate_namespace import validate_namespace
 from rotor_model.config import load_config
@@ -26,7 +29,7 @@ from rotor_monitor.ros.diagnostics import rig_id_of
 from rotor_monitor.ros.spin import init_with_stop_event
 
 
-def register(sub):
+def register(sub: Any) -> None:
     """Add the ``up`` subcommand."""
     p = sub.add_parser('up', help='run model_node + comparator_node (+ ingest) in one process')
     p.add_argument('--config', required=True, help='rig config YAML (rotor_model format)')
@@ -69,14 +72,14 @@ def _one_line(exc):
     return ' '.join(text.split())
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Check the config, start the nodes, spin until Ctrl-C or ``--duration``."""
     load_config(args.config)  # a bad config fails here with the field named, not in a node
     # Imported here so `rotor-monitor --help` works without a ROS middleware.
     from rotor_monitor.ros.comparator_node import ComparatorNode
     from rotor_monitor.ros.model_node import ModelNode
     stop = init_with_stop_event()
-    nodes = []
+    nodes: list[Node] = []
     try:
         try:
             if args.namespace:

@@ -31,10 +31,12 @@ frames per distinct shaft speed, accelerometer sample frames).
 from dataclasses import dataclass
 import math
 import re
+from typing import Union
 
+import can
 import numpy as np
 from rotor_model.assembly import build_model
-from rotor_model.config import load_config
+from rotor_model.config import ConfigSource, load_config, RigConfig
 from rotor_model.engine_excitation import torque_harmonics
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import (
@@ -47,7 +49,7 @@ from rotor_model.forced import (
 )
 from rotor_model.modal import modes
 from rotor_model.units import parse_quantity
-from rotor_monitor.ingest.can_codec import ChannelMap
+from rotor_monitor.ingest.can_codec import ChannelMap, RigCodec
 from scipy.signal import lfilter
 
 RPM = 2.0 * math.pi / 60.0
@@ -68,7 +70,7 @@ class SpeedProfile:
     rpm: np.ndarray
 
     @classmethod
-    def parse(cls, text):
+    def parse(cls, text: str) -> 'SpeedProfile':
         """Read a profile string (see PROFILE_HELP); RotorModelError says what is wrong."""
         times, speeds = [0.0], []
         for part in str(text).split(','):
@@ -95,15 +97,15 @@ class SpeedProfile:
         return cls(np.array(times), np.array(speeds))
 
     @property
-    def duration_s(self):
+    def duration_s(self) -> float:
         """Return the profile length in s."""
         return float(self.times_s[-1])
 
-    def speed_rad_s(self, t):
+    def speed_rad_s(self, t: Union[float, np.ndarray]) -> np.ndarray:
         """Return the reference speed (rad/s) at times ``t`` (s, any shape)."""
         return np.interp(t, self.times_s, self.rpm) * RPM
 
-    def angle_rad(self, t):
+    def angle_rad(self, t: Union[float, np.ndarray]) -> np.ndarray:
         """Return the reference shaft angle (rad, unwrapped, 0 at t = 0) at times ``t`` (s)."""
         t = np.asarray(t, dtype=float)
         omega = self.rpm * RPM
@@ -159,26 +161,27 @@ class SimulatedRun:
     speed_rad_s: np.ndarray
     angle_rad: np.ndarray
     acceleration: np.ndarray
-    sensors: tuple
+    sensors: tuple[str, ...]
     sample_rate_hz: float
     profile: SpeedProfile
     truth_frequencies_hz: np.ndarray
 
 
-def tach_shafts(config):
+def tach_shafts(config: RigConfig) -> list[tuple[str, float]]:
     """
     Return the shafts that get a tach: the first shaft of each distinct speed ratio.
 
     List of (shaft name, speed ratio); the reference (ratio 1) first.
     """
-    seen = {}
+    seen: dict[float, str] = {}
     for shaft in config.shafts:
         seen.setdefault(round(float(shaft.speed_ratio), 9), shaft.name)
     items = sorted(seen.items(), key=lambda kv: (kv[0] != 1.0, -abs(kv[0])))
     return [(name, ratio) for ratio, name in items]
 
 
-def channel_map_for(config, accel_message='ACCEL_FD', sample_rate_hz=0.0):
+def channel_map_for(config: RigConfig, accel_message: str = 'ACCEL_FD',
+                    sample_rate_hz: float = 0.0) -> ChannelMap:
     """
     Return the ChannelMap of the simulated rig on config/rig.dbc.
 
@@ -206,9 +209,10 @@ class RigSimulator:
     ``n_modes`` true-rig modes excited by the broadband input.
     """
 
-    def __init__(self, config, truth_perturb=0.05, sample_rate_hz=4096.0,
-                 excitation=Excitation(), seed=0, n_speeds=300, n_modes=16):
-        self.config = config if hasattr(config, 'analysis_orders') else load_config(config)
+    def __init__(self, config: RigConfig | ConfigSource, truth_perturb: float = 0.05,
+                 sample_rate_hz: float = 4096.0, excitation: Excitation = Excitation(),
+                 seed: int = 0, n_speeds: int = 300, n_modes: int = 16) -> None:
+        self.config = config if isinstance(config, RigConfig) else load_config(config)
         if not truth_perturb > -1.0:
             raise RotorModelError(f'truth_perturb {truth_perturb!r}: must be > -100 %')
         if not sample_rate_hz > 0.0:
@@ -275,7 +279,7 @@ class RigSimulator:
         return torque_harmonics(engine.excitation, engine.cylinders, engine.strokes,
                                 ratio * np.asarray(omega, dtype=float))
 
-    def response_tables(self, rpm_grid):
+    def response_tables(self, rpm_grid: np.ndarray) -> dict[float, np.ndarray]:
         """
         Return {order: complex acceleration (n_grid, n_sensors) in m/s^2} on ``rpm_grid``.
 
@@ -284,7 +288,7 @@ class RigSimulator:
         """
         omega = np.asarray(rpm_grid, dtype=float) * RPM
         model = self.truth
-        tables = {}
+        tables: dict[float, np.ndarray] = {}
         for ratio, unbalances in self._unbalance_groups(omega.max()).items():
             x = unbalance_response(model, unbalances, omega, self.sensor_matrix)
             tables[ratio] = -((ratio * omega) ** 2)[:, None] * x
@@ -301,7 +305,7 @@ class RigSimulator:
             tables[order] = -((order * omega) ** 2)[:, None] * x
         return tables
 
-    def synthesize(self, profile):
+    def synthesize(self, profile: SpeedProfile | str) -> SimulatedRun:
         """Return the SimulatedRun of ``profile`` (SpeedProfile or its string)."""
         if isinstance(profile, str):
             profile = SpeedProfile.parse(profile)
@@ -374,7 +378,8 @@ class RigSimulator:
         return out
 
 
-def run_frames(run, codec, start_time_s, config):
+def run_frames(run: SimulatedRun, codec: RigCodec, start_time_s: float,
+               config: RigConfig) -> list[can.Message]:
     """
     Encode ``run`` as python-can Messages in time order (timestamps start_time_s + t).
 
