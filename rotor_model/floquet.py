@@ -12,8 +12,10 @@ defined modulo 2π/T). The motion is asymptotically stable when every
 """
 from dataclasses import dataclass
 import math
+from typing import Callable, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 from rotor_model.errors import RotorModelError
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
@@ -21,6 +23,8 @@ from threadpoolctl import ThreadpoolController
 
 _GAUSS = 0.5 * (1.0 + np.array([-1.0, 1.0]) / math.sqrt(3.0))
 _BLAS = ThreadpoolController()
+# A(t): time (s) -> state matrix (n, n) of x' = A(t) x.
+StateMatrix = Callable[[float], ArrayLike]
 
 
 @dataclass
@@ -39,28 +43,30 @@ class FloquetResult:
     exponents: np.ndarray
 
     @property
-    def spectral_radius(self):
+    def spectral_radius(self) -> float:
         """Largest |ρ| (dimensionless); > 1 means growth."""
         return float(np.abs(self.multipliers[0]))
 
     @property
-    def growth_rate(self):
+    def growth_rate(self) -> float:
         """Largest Re μ (1/s): the exponential growth rate of the fastest-growing solution."""
         return float(self.exponents.real.max())
 
-    def is_stable(self, tolerance=1e-9):
+    def is_stable(self, tolerance: float = 1e-9) -> bool:
         """Return True when every multiplier is inside the unit circle (up to ``tolerance``)."""
         return self.spectral_radius < 1.0 + tolerance
 
 
-def monodromy_magnus(state_matrix, period, steps):
+def monodromy_magnus(state_matrix: StateMatrix, period: float, steps: int) -> np.ndarray:
     """
     Monodromy matrix (n, n) by ``steps`` fourth-order Magnus steps over ``period`` (s).
 
     ``state_matrix(t)`` returns A(t), (n, n).
     """
+    if steps < 1:
+        raise RotorModelError(f'Floquet steps {steps}: need at least 1')
     h = period / steps
-    phi = None
+    phi: Optional[np.ndarray] = None
     # Threaded BLAS only slows the many small products and exponentials down.
     with _BLAS.limit(limits=1, user_api='blas'):
         for k in range(steps):
@@ -69,10 +75,12 @@ def monodromy_magnus(state_matrix, period, steps):
             omega = 0.5 * h * (a1 + a2) + (math.sqrt(3.0) / 12.0) * h * h * (a2 @ a1 - a1 @ a2)
             step = expm(omega)
             phi = step if phi is None else step @ phi
+    assert phi is not None   # steps >= 1
     return phi
 
 
-def monodromy_ivp(state_matrix, period, rtol=1e-10, atol=1e-12):
+def monodromy_ivp(state_matrix: StateMatrix, period: float, rtol: float = 1e-10,
+                  atol: float = 1e-12) -> np.ndarray:
     """
     Monodromy matrix (n, n) by adaptive scipy ``solve_ivp`` (DOP853) of Φ' = A Φ.
 
@@ -80,8 +88,8 @@ def monodromy_ivp(state_matrix, period, rtol=1e-10, atol=1e-12):
     """
     n = np.asarray(state_matrix(0.0)).shape[0]
 
-    def rhs(t, y):
-        return (state_matrix(t) @ y.reshape(n, n)).ravel()
+    def rhs(t: float, y: np.ndarray) -> np.ndarray:
+        return (np.asarray(state_matrix(t)) @ y.reshape(n, n)).ravel()
 
     sol = solve_ivp(rhs, (0.0, period), np.eye(n).ravel(), method='DOP853',
                     rtol=rtol, atol=atol)
@@ -90,7 +98,8 @@ def monodromy_ivp(state_matrix, period, rtol=1e-10, atol=1e-12):
     return sol.y[:, -1].reshape(n, n)
 
 
-def floquet(state_matrix, period, steps=200, method='magnus'):
+def floquet(state_matrix: StateMatrix, period: float, steps: int = 200,
+            method: str = 'magnus') -> FloquetResult:
     """
     Floquet analysis of x' = A(t) x over one ``period`` T (s).
 
@@ -100,8 +109,6 @@ def floquet(state_matrix, period, steps=200, method='magnus'):
     if not period > 0:
         raise RotorModelError(f'Floquet period {period} s must be positive')
     if method == 'magnus':
-        if steps < 1:
-            raise RotorModelError(f'Floquet steps {steps}: need at least 1')
         phi = monodromy_magnus(state_matrix, period, int(steps))
     elif method == 'ivp':
         phi = monodromy_ivp(state_matrix, period)

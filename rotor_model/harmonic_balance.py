@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 from rotor_model.errors import RotorModelError
 
 
@@ -65,7 +66,7 @@ class PeriodicSystem:
     stiffness: dict
     force: dict = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         """Check shapes and that a constant mass exists."""
         if not self.frequency > 0:
             raise RotorModelError(f'base frequency {self.frequency} rad/s must be positive')
@@ -86,12 +87,12 @@ class PeriodicSystem:
                                               f'{np.shape(part)}, expected {shape}')
 
     @property
-    def size(self):
+    def size(self) -> int:
         """Return the number of coordinates n."""
         return np.asarray(self.mass[0][0]).shape[0]
 
     @property
-    def coefficient_period(self):
+    def coefficient_period(self) -> float:
         """Period (s) of M, C, K (not of F): 2π / (ω · gcd of their nonzero harmonics)."""
         ks = [k for series in (self.mass, self.damping, self.stiffness) for k in series if k]
         g = math.gcd(*ks) if ks else 1
@@ -106,15 +107,16 @@ class PeriodicSystem:
                 (self.force, (n,))))
         return self._cache
 
-    def matrices_at(self, t):
+    def matrices_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(M, C, K) at time ``t`` (s), each (n, n)."""
-        return tuple(_evaluate(s, t, self.frequency) for s in self._stacks()[:3])
+        m, c, k = (_evaluate(s, t, self.frequency) for s in self._stacks()[:3])
+        return m, c, k
 
-    def force_at(self, t):
+    def force_at(self, t: float) -> np.ndarray:
         """F(t), (n,)."""
         return _evaluate(self._stacks()[3], t, self.frequency)
 
-    def state_matrix(self, t):
+    def state_matrix(self, t: float) -> np.ndarray:
         """First-order A(t) (2n, 2n) for x = [q, q'] of the homogeneous system."""
         m, c, k = self.matrices_at(t)
         n = self.size
@@ -136,19 +138,19 @@ class HarmonicResponse:
     frequency: float
     harmonics: np.ndarray
 
-    def at(self, t):
+    def at(self, t: ArrayLike) -> np.ndarray:
         """Evaluate q at times ``t`` (n_t,) -> (n_t, n)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         k = np.arange(self.harmonics.shape[0])
         phase = np.exp(1j * self.frequency * np.outer(t, k))
         return (phase @ self.harmonics).real
 
-    def amplitude(self, k):
+    def amplitude(self, k: int) -> np.ndarray:
         """|Q_k| per coordinate, (n,): amplitude of harmonic k (k·ω rad/s)."""
         return np.abs(self.harmonics[k])
 
 
-def hill_matrix(system, harmonics):
+def hill_matrix(system: PeriodicSystem, harmonics: int) -> np.ndarray:
     """
     Hill (harmonic-balance) matrix, ((2N+1)·n, (2N+1)·n) complex, for N = ``harmonics``.
 
@@ -172,7 +174,7 @@ def hill_matrix(system, harmonics):
     return hill
 
 
-def harmonic_balance(system, harmonics):
+def harmonic_balance(system: PeriodicSystem, harmonics: int) -> HarmonicResponse:
     """
     Steady-state response of ``system`` with harmonics 0..N (N = ``harmonics``) of ω.
 
@@ -203,7 +205,8 @@ def harmonic_balance(system, harmonics):
     return HarmonicResponse(frequency=system.frequency, harmonics=one_sided)
 
 
-def fourier_series(values, harmonics):
+def fourier_series(values: ArrayLike,
+                   harmonics: int) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """
     Real Fourier series {k: (cos, sin)} of samples over one period.
 

@@ -27,8 +27,10 @@ f_0 = mean - 1 and f_c, f_s the cos/sin coefficients of each order.
 """
 from dataclasses import dataclass
 import math
+from typing import Optional, Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 from rotor_model.errors import RotorModelError
 
 # Joint angles at or beyond this lock the joint (1/cos β diverges); real joints stop far below.
@@ -50,7 +52,7 @@ class CardanJoint:
     misalignment_rate: float = 0.0
     name: str = ''
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         """Reject joint angles the kinematics cannot represent."""
         if not np.isfinite(self.misalignment) or abs(self.misalignment) >= MAX_MISALIGNMENT:
             raise RotorModelError(
@@ -81,12 +83,12 @@ class SegmentHarmonics:
     ratio_max: float
 
     @property
-    def amplitude(self):
+    def amplitude(self) -> np.ndarray:
         """Amplitude of each order, sqrt(cos² + sin²), (n_h,)."""
         return np.hypot(self.cos, self.sin)
 
 
-def single_joint_amplitude(misalignment, order):
+def single_joint_amplitude(misalignment: float, order: int) -> float:
     """
     Closed-form amplitude of drive order ``order`` (2, 4, ...) of one joint's speed ratio.
 
@@ -98,7 +100,7 @@ def single_joint_amplitude(misalignment, order):
     return 2.0 * ((1.0 - c) / (1.0 + c)) ** (order // 2)
 
 
-def output_angle(alpha, misalignment):
+def output_angle(alpha: ArrayLike, misalignment: float) -> np.ndarray:
     """
     Output angle α' (rad) of one joint for input angle α (rad, array), continuous in α.
 
@@ -111,28 +113,28 @@ def output_angle(alpha, misalignment):
     return alpha + np.arctan2(s * co * (1.0 - c), c * co * co + s * s)
 
 
-def speed_ratio(alpha, misalignment):
+def speed_ratio(alpha: ArrayLike, misalignment: float) -> np.ndarray:
     """Instantaneous Ω_out/Ω_in = dα'/dα of one joint (array like ``alpha``)."""
     c = math.cos(misalignment)
     return c / (1.0 - (1.0 - c * c) * np.cos(alpha) ** 2)
 
 
-def speed_ratio_slope(alpha, misalignment):
+def speed_ratio_slope(alpha: ArrayLike, misalignment: float) -> np.ndarray:
     """d(Ω_out/Ω_in)/dα (1/rad) of one joint, for the kinematic accelerations."""
     c = math.cos(misalignment)
     s2 = 1.0 - c * c
     denominator = 1.0 - s2 * np.cos(alpha) ** 2
-    return -c * s2 * np.sin(2.0 * alpha) / denominator ** 2
+    return -c * s2 * np.sin(2.0 * np.asarray(alpha)) / denominator ** 2
 
 
-def misalignment_sensitivity(alpha, misalignment):
+def misalignment_sensitivity(alpha: ArrayLike, misalignment: float) -> np.ndarray:
     """∂α'/∂β (rad/rad) of one joint: the output angle's response to a changing joint angle."""
     c, s = math.cos(misalignment), math.sin(misalignment)
     sa, ca = np.sin(alpha), np.cos(alpha)
     return s * sa * ca / (sa * sa + c * c * ca * ca)
 
 
-def joint_reference_angles(joints):
+def joint_reference_angles(joints: Sequence[CardanJoint]) -> np.ndarray:
     """
     Each joint's yoke-in-plane angle ψ_i (rad) in its input shaft's angle, (n_joints,).
 
@@ -146,7 +148,8 @@ def joint_reference_angles(joints):
     return psi
 
 
-def chain_kinematics(drive_angle, joints, drive_speed=1.0):
+def chain_kinematics(drive_angle: ArrayLike, joints: Sequence[CardanJoint],
+                     drive_speed: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     Angles, speed ratios and accelerations of every segment of a joint chain.
 
@@ -175,7 +178,8 @@ def chain_kinematics(drive_angle, joints, drive_speed=1.0):
     return angle, ratio, acceleration
 
 
-def chain_harmonics(joints, harmonics=4, samples=None):
+def chain_harmonics(joints: Sequence[CardanJoint], harmonics: int = 4,
+                    samples: Optional[int] = None) -> list[SegmentHarmonics]:
     """
     Fourier expansion (eq. 4) of every segment's speed ratio, to any order.
 
@@ -201,7 +205,8 @@ def chain_harmonics(joints, harmonics=4, samples=None):
     return result
 
 
-def eq4_coefficients(joints, drive_speed, harmonics=4):
+def eq4_coefficients(joints: Sequence[CardanJoint], drive_speed: float,
+                     harmonics: int = 4) -> list[tuple[float, np.ndarray, np.ndarray]]:
     """
     Return f_0, f_c, f_s of eq. 4 for every joint: Ω_{i+1} - Ω_i in rad/s.
 
@@ -214,7 +219,8 @@ def eq4_coefficients(joints, drive_speed, harmonics=4):
              drive_speed * (b.sin - a.sin)) for a, b in zip(segments[:-1], segments[1:])]
 
 
-def fluctuation_sweep(joints, misalignments):
+def fluctuation_sweep(joints: Sequence[CardanJoint],
+                      misalignments: Union[Sequence[float], np.ndarray]) -> np.ndarray:
     """
     Peak-to-peak speed fluctuation (Ω_max - Ω_min)/Ω_0 of every segment vs a common joint angle.
 
@@ -231,7 +237,8 @@ def fluctuation_sweep(joints, misalignments):
     return out
 
 
-def cross_moments(alpha, misalignment, input_torque):
+def cross_moments(alpha: ArrayLike, misalignment: float,
+                  input_torque: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """
     Secondary (bending) couples a torque-carrying joint puts on its two shafts.
 

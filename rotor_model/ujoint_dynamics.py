@@ -33,17 +33,22 @@ scales precomputed matrices by powers of Ω_0.
 """
 from dataclasses import dataclass, field
 import math
+from typing import Callable, Iterable, Optional, Sequence, TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 from rotor_model.campbell import mechanisms
 from rotor_model.errors import RotorModelError
-from rotor_model.floquet import floquet
+from rotor_model.floquet import floquet, FloquetResult
 from rotor_model.forced import unbalance_force
 from rotor_model.harmonic_balance import fourier_series, harmonic_balance, PeriodicSystem
 from rotor_model.modal import modes, RIGID_TOL
 from rotor_model.ujoint import CardanJoint, chain_kinematics, cross_moments, joint_reference_angles
 import scipy.linalg as la
 import scipy.sparse.linalg as sla
+
+if TYPE_CHECKING:
+    from rotor_model.assembly import RotorModel
 
 UJOINT_MODEL = 'ujoint'
 DENSE_LIMIT = 1500        # DOF up to which the modal basis uses a dense eigen-solve
@@ -83,9 +88,9 @@ class DrivelineKinematics:
     joints: list
     paths: dict
 
-    def with_misalignment(self, misalignment):
+    def with_misalignment(self, misalignment: float) -> 'DrivelineKinematics':
         """Copy with every joint at angle ``misalignment`` (rad), keeping signs and phases."""
-        def scaled(j):
+        def scaled(j: CardanJoint) -> CardanJoint:
             return CardanJoint(math.copysign(misalignment, j.misalignment or 1.0), j.phase,
                                j.misalignment_rate, j.name)
         mapping = {id(j.joint): scaled(j.joint) for j in self.joints}
@@ -95,7 +100,8 @@ class DrivelineKinematics:
         paths = {s: tuple(mapping[id(p)] for p in path) for s, path in self.paths.items()}
         return DrivelineKinematics(self.reference, joints, paths)
 
-    def ratios(self, drive_angle):
+    def ratios(self, drive_angle: ArrayLike) -> tuple[dict[str, np.ndarray],
+                                                      dict[str, np.ndarray]]:
         """
         Speed ratio ρ_s and dρ_s/dθ_0 of every shaft at drive angles θ_0 (n_t,).
 
@@ -108,7 +114,8 @@ class DrivelineKinematics:
         return ratio, slope
 
 
-def driveline_kinematics(model, reference=None):
+def driveline_kinematics(model: 'RotorModel',
+                         reference: Optional[str] = None) -> DrivelineKinematics:
     """
     Walk the coupling graph of ``model`` from the ``reference`` shaft (default: first shaft).
 
@@ -129,7 +136,7 @@ def driveline_kinematics(model, reference=None):
                 for k, s in enumerate(cp.between)]
         edges[ends[0][0]].append((i, ends[0][1], ends[1]))
         edges[ends[1][0]].append((i, ends[1][1], ends[0]))
-    paths = {reference: ()}
+    paths: dict[str, tuple[CardanJoint, ...]] = {reference: ()}
     joints, queue = [], [reference]
     used = set()
     while queue:
@@ -173,7 +180,8 @@ class ModalBasis:
     omega: np.ndarray
 
 
-def modal_basis(model, count=30, max_frequency_hz=None):
+def modal_basis(model: 'RotorModel', count: int = 30,
+                max_frequency_hz: Optional[float] = None) -> ModalBasis:
     """
     Lowest ``count`` elastic modes of (K, M) at standstill, rigid modes dropped.
 
@@ -225,7 +233,7 @@ class UJointModel:
     ``ratio_series``: shaft -> series of ρ_s (to map r back to q).
     """
 
-    model: object
+    model: 'RotorModel'
     kinematics: DrivelineKinematics
     basis: ModalBasis
     harmonics: int
@@ -241,7 +249,7 @@ class UJointModel:
     ratio_series: dict
     dof_ratio_shaft: np.ndarray = field(repr=False)
 
-    def system(self, speed):
+    def system(self, speed: float) -> PeriodicSystem:
         """Return the PeriodicSystem (base ω = Ω_0 = ``speed`` rad/s) over the modal coords."""
         if not speed > 0:
             raise RotorModelError(f'U-joint analysis speed {speed} rad/s must be positive')
@@ -263,7 +271,7 @@ class UJointModel:
             combine((1.0, self.stiffness0), (speed, self.stiffness1),
                     (speed ** 2, self.stiffness2)), force)
 
-    def floquet_steps(self, speed):
+    def floquet_steps(self, speed: float) -> int:
         """
         Return the default Magnus steps per period π/Ω_0 at ``speed`` (rad/s).
 
@@ -274,13 +282,16 @@ class UJointModel:
         cycles = self.basis.omega.max() / (2.0 * speed)
         return max(48, int(math.ceil(4.0 * cycles)))
 
-    def floquet(self, speed, steps=None, method='magnus'):
+    def floquet(self, speed: float, steps: Optional[int] = None,
+                method: str = 'magnus') -> FloquetResult:
         """Floquet analysis over one coefficient period π/Ω_0; returns FloquetResult."""
         system = self.system(speed)
         steps = self.floquet_steps(speed) if steps is None else steps
         return floquet(system.state_matrix, system.coefficient_period, steps, method)
 
-    def response(self, speed, harmonics=None, dofs=None, samples=None):
+    def response(self, speed: float, harmonics: Optional[int] = None,
+                 dofs: Optional[ArrayLike] = None,
+                 samples: Optional[int] = None) -> tuple[np.ndarray, np.ndarray]:
         """
         Steady state by harmonic balance, mapped back to the physical DOF.
 
@@ -302,7 +313,8 @@ class UJointModel:
                 scale[:, j] = _evaluate_series(self.ratio_series[shaft], speed * t)
         return t, q * scale
 
-    def total_speed(self, speed, dofs, harmonics=None, samples=None):
+    def total_speed(self, speed: float, dofs: ArrayLike, harmonics: Optional[int] = None,
+                    samples: Optional[int] = None) -> tuple[np.ndarray, np.ndarray]:
         """
         Absolute spin speed (rad/s) of rx DOFs: kinematic r_s Ω_0 ρ_s(t) plus vibration φ̇.
 
@@ -338,8 +350,12 @@ def _to_drive_orders(series, harmonics):
     return {2 * k: series[k] for k in range(harmonics + 1)}
 
 
-def build_ujoint_model(model, basis=None, harmonics=4, torque=0.0, unbalance=(),
-                       reference=None, kinematics=None, samples=64):
+def build_ujoint_model(model: 'RotorModel', basis: Optional[ModalBasis] = None,
+                       harmonics: int = 4, torque: float = 0.0,
+                       unbalance: Iterable[tuple[str, float, float]] = (),
+                       reference: Optional[str] = None,
+                       kinematics: Optional[DrivelineKinematics] = None,
+                       samples: int = 64) -> UJointModel:
     """
     Assemble the reduced periodic system of eq. 5 for ``model`` (a RotorModel).
 
@@ -425,11 +441,15 @@ def build_ujoint_model(model, basis=None, harmonics=4, torque=0.0, unbalance=(),
                                   f'{speed_ratio[shaft]:g} x reference; the U-joint analysis '
                                   'takes unbalance on speed_ratio 1 shafts only')
         unbalance_modal += phi.T @ unbalance_force(model, station, me, phase, 1.0)
-    series = [_to_drive_orders(fourier_series(a, harmonics), harmonics)
-              for a in (mass, d0, d1, k0, k1, k2, f0, f2)]
-    return UJointModel(model, kin, basis, harmonics, *series, unbalance_modal,
-                       {s: _to_drive_orders(v, harmonics) for s, v in ratio_series.items()},
-                       dof_ratio_shaft)
+    mass_k, d0_k, d1_k, k0_k, k1_k, k2_k, f0_k, f2_k = (
+        _to_drive_orders(fourier_series(a, harmonics), harmonics)
+        for a in (mass, d0, d1, k0, k1, k2, f0, f2))
+    return UJointModel(
+        model=model, kinematics=kin, basis=basis, harmonics=harmonics, mass=mass_k,
+        damping0=d0_k, damping1=d1_k, stiffness0=k0_k, stiffness1=k1_k, stiffness2=k2_k,
+        force0=f0_k, force2=f2_k, unbalance=unbalance_modal,
+        ratio_series={s: _to_drive_orders(v, harmonics) for s, v in ratio_series.items()},
+        dof_ratio_shaft=dof_ratio_shaft)
 
 
 def _second_derivative(series, theta):
@@ -479,7 +499,7 @@ class StabilityMap:
     aligned_radius: np.ndarray
 
     @property
-    def unstable(self):
+    def unstable(self) -> np.ndarray:
         """Return (n_b, n_v) booleans, True where parametric or aligned instability grows."""
         return self.spectral_radius > 1.0 + UNSTABLE_TOL
 
@@ -489,7 +509,8 @@ class StabilityMap:
         return self.aligned_radius > 1.0 + UNSTABLE_TOL
 
 
-def unstable_ranges(speeds_rpm, unstable):
+def unstable_ranges(speeds_rpm: Sequence[float] | np.ndarray,
+                    unstable: Sequence[bool] | np.ndarray) -> list[tuple[float, float]]:
     """Contiguous unstable intervals (rpm_low, rpm_high) of a boolean row over ``speeds_rpm``."""
     ranges, start = [], None
     for i, flag in enumerate(unstable):
@@ -502,8 +523,10 @@ def unstable_ranges(speeds_rpm, unstable):
     return ranges
 
 
-def stability_map(model, misalignments, speeds, basis=None, harmonics=3, reference=None,
-                  progress=None):
+def stability_map(model: 'RotorModel', misalignments: ArrayLike, speeds: ArrayLike,
+                  basis: Optional[ModalBasis] = None, harmonics: int = 3,
+                  reference: Optional[str] = None,
+                  progress: Optional[Callable[[int, int], object]] = None) -> StabilityMap:
     """
     Spectral radius of the monodromy matrix over ``misalignments`` (rad) × ``speeds`` (rad/s).
 
@@ -580,7 +603,8 @@ class UnstableRegion:
                 f'({self.mode["frequency_hz"]:.2f} Hz) at {best["speed_rpm"]:.0f} rpm')
 
 
-def classify_regions(model, basis: ModalBasis, chart: StabilityMap) -> list[UnstableRegion]:
+def classify_regions(model: 'RotorModel', basis: ModalBasis,
+                     chart: StabilityMap) -> list[UnstableRegion]:
     """
     Every unstable interval of ``chart`` split into 'aligned' and 'parametric' parts.
 
@@ -623,7 +647,8 @@ def _least_damped(found: list) -> dict:
             'family': m.family, 'whirl': m.whirl}
 
 
-def resonance_candidates(basis, speed_rpm, orders=(2, 4), count=3):
+def resonance_candidates(basis: ModalBasis, speed_rpm: float, orders: Sequence[float] = (2, 4),
+                         count: int = 3) -> list[dict]:
     """
     Parametric resonance conditions nearest to ``speed_rpm``, best first.
 
@@ -643,7 +668,8 @@ def resonance_candidates(basis, speed_rpm, orders=(2, 4), count=3):
     return found[:count]
 
 
-def torsional_criticals(model, basis=None, orders=(2, 4), threshold=0.7):
+def torsional_criticals(model: 'RotorModel', basis: Optional[ModalBasis] = None,
+                        orders: Sequence[float] = (2, 4), threshold: float = 0.7) -> list[dict]:
     """
     Speeds (rpm) where a torsional mode's frequency equals order·Ω_0, at standstill frequencies.
 
