@@ -6,11 +6,14 @@ legends, series colours named in titles); test_v1_dashboard_screenshot.py
 takes the screenshot of the web viewer in headless Chromium and checks the
 picture (slow: it waits for the software rasteriser to stream the recording).
 """
+from helpers import S, sample_prediction
 import numpy as np
 import rerun.blueprint as rrb
 from rerun.blueprint.visualizers import Visualizer
 from rerun.chunk import RrdReader
-from rotor_monitor.records import VibrationBlock
+from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig
+from rotor_monitor.analysis.dsp import SpectrumConfig
+from rotor_monitor.records import SpeedSample, VibrationBlock
 from rotor_monitor.views.layout import SERIES_COLOURS, TAB_NAMES
 from rotor_monitor.views.rerun_view import blueprint, RerunSinks, RerunView
 
@@ -140,20 +143,41 @@ def test_time_panel_is_collapsed_to_its_controls():
     assert str(blueprint(CHANNELS, ORDERS).time_panel.state).lower() == 'collapsed'
 
 
-def test_the_blueprint_reaches_the_recording(tmp_path):
-    """The layout sent with the first vibration block is in the .rrd: its tabs by name."""
+def display_names(reader, store, column):
+    """Return the display names in one blueprint store's ``column`` (container or view)."""
+    names = set()
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        if column in batch.schema.names:
+            names.update(str(v[0]) for v in batch.column(column).to_pylist() if v)
+    return names
+
+
+def test_one_layout_reaches_the_recording_once_the_orders_are_known(tmp_path):
+    """
+    A 1500 rpm run through the comparator: one blueprint in the .rrd, tabs and order colours.
+
+    One, not one per channel and order change: a viewer given two layouts in a row showed
+    either (the first one had no order colours).
+    """
     path = str(tmp_path / 'layout.rrd')
     view = RerunView(RerunSinks(save_path=path), recording_id='layout', start=False)
-    view.log_now(VibrationBlock(0, 1024.0, CHANNELS, np.zeros((256, 4), np.float32)))
+    comp = Comparator(ComparatorConfig(spectrum=SpectrumConfig(nperseg=1024, averages=2)))
+    comp.on_prediction(sample_prediction(48.0))
+    fs, omega = 5120.0, 1500.0 * 2 * np.pi / 60
+    for k in range(10):  # 2 s of 0.2 s blocks
+        stamp = int(k * 0.2 * S)
+        comp.on_speed(SpeedSample(stamp, ('engine',), np.array([omega])))
+        x = np.cos(omega * (k * 0.2 + np.arange(1024) / fs)).astype(np.float32)
+        block = VibrationBlock(stamp, fs, CHANNELS, np.repeat(x[:, None], 4, axis=1))
+        view.log_now(block)
+        view.log_now(comp.on_vibration(block))
     view.close()
-    assert view.logged == 1
+    assert view.logged == 20
     reader = RrdReader(path)
     stores = reader.blueprints()
-    assert stores, 'no blueprint in the recording (the layout failed to send?)'
-    names = set()
-    for chunk in reader.stream(store=stores[0]):
-        batch = chunk.to_record_batch()
-        if 'ContainerBlueprint:display_name' in batch.schema.names:
-            names.update(str(v[0]) for v in
-                         batch.column('ContainerBlueprint:display_name').to_pylist() if v)
-    assert {*TAB_NAMES, *CHANNELS} <= names
+    assert len(stores) == 1, stores
+    assert {*TAB_NAMES, *CHANNELS} <= display_names(reader, stores[0],
+                                                    'ContainerBlueprint:display_name')
+    views = display_names(reader, stores[0], 'ViewBlueprint:display_name')
+    assert f'{CHANNELS[0]}: order amplitudes (mm/s peak): 1x blue' in views, views

@@ -24,8 +24,8 @@ Entities (timeline ``stamp`` = message time):
 * ``alarms/log`` the alarm log (TextLog).
 
 The layout (blueprint) that shows them is :mod:`rotor_monitor.views.layout`;
-it is sent again when the channels or the tracked orders change (it colours
-each series).
+it is sent once the channels and the tracked orders are known (it colours
+each series), and again when either changes.
 
 2-D plots (Campbell, order tracks) are in data units under a root whose
 transform flips y up and scales it to a square view; their views show every
@@ -49,6 +49,7 @@ import time
 import numpy as np
 import rerun as rr
 import rerun_cli
+from rotor_model.units import RPM_PER_RAD_S
 from rotor_monitor.analysis.comparator import ComparatorOutput
 from rotor_monitor.records import (
     AlarmEvent,
@@ -64,7 +65,6 @@ from rotor_monitor.views.layout import blueprint, order_name
 
 TEXT_LEVEL = {OK: rr.TextLogLevel.INFO, WARN: rr.TextLogLevel.WARN,
               ERROR: rr.TextLogLevel.ERROR, STALE: rr.TextLogLevel.DEBUG}
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 # Frequency bins of a waterfall image at most (wider spectra: the loudest bin of each group).
 WATERFALL_BINS = 512
 # Radius of an order-track point (negative: UI points, as rr.Radius.ui_points).
@@ -321,7 +321,8 @@ class RerunView:
         """Log the decimated time signal of every channel (one column send per channel)."""
         if block.channels != self._channels:
             self._channels = tuple(block.channels)
-            self.rec.send_blueprint(blueprint(self._channels, self._orders))
+            if self._orders:
+                self.rec.send_blueprint(blueprint(self._channels, self._orders))
         step = max(1, int(block.sample_rate_hz // self.decimate_hz))
         samples = block.samples[::step]
         times = block.stamp_ns + np.arange(samples.shape[0]) * int(step * 1e9
@@ -428,7 +429,8 @@ class RerunView:
             self._plot_root('order_tracks', max(float(self.speed_edges[-1]), 1.0), 10.0)
             self._tracks_scaled = True
         if tuple(track.orders) != self._orders:
-            # The layout colours each order's series and names the colours in the titles.
+            # The layout colours each order's series and names the colours in the titles, so
+            # it waits for the orders: a viewer given two layouts in a row may show either.
             self._orders = tuple(float(o) for o in track.orders)
             self.rec.send_blueprint(blueprint(self._channels, self._orders))
         self.rec.set_time('stamp', timestamp=_stamp(track.stamp_ns))
