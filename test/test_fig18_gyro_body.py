@@ -122,4 +122,3 @@ def test_converges_as_the_bearings_stiffen():
         errors.append(np.max(np.abs(np.array([m.frequency_hz for m in found]) / exact - 1)))
     assert all(b < a for a, b in zip(errors, errors[1:])), errors
     assert errors[-1] < 1e-3 < errors[0]
-
