@@ -38,6 +38,7 @@ import pathlib
 from typing import Any, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydantic import Field, model_validator, ValidationError
 from rotor_model.config import _Strict, Angle, Length, Mass, Pressure
 from rotor_model.errors import RotorModelError
@@ -287,7 +288,7 @@ def crank_torque(excitation: EngineExcitation, cylinders: int,
 
 
 def torque_harmonics(excitation: EngineExcitation, cylinders: int, strokes: int,
-                     speeds_rad_s, load: float = 1.0) -> dict:
+                     speeds_rad_s: ArrayLike, load: float = 1.0) -> dict[float, np.ndarray]:
     """
     Engine-order torque phasors: dict order -> (n_speed,) complex N·m (0-peak).
 

@@ -21,11 +21,14 @@ T = −(K_ab + iω·C_ab)·(φ_a − φ_b), positive when a leads b. Complex
 convention of :mod:`rotor_model.forced`.
 """
 from dataclasses import dataclass
+from typing import Any, cast, Iterable, Mapping, Optional, Sequence, TYPE_CHECKING, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 from rotor_model.engine_excitation import torque_harmonics
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import (
+    DofSpec,
     harmonic_response,
     output_matrix,
     selection_matrix,
@@ -34,6 +37,9 @@ from rotor_model.forced import (
 )
 from rotor_model.units import parse_quantity
 import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    from rotor_model.assembly import RotorModel
 
 
 @dataclass(frozen=True)
@@ -50,12 +56,12 @@ class EngineHarmonic:
     amplitude_no_load_nm: float = 0.0
     phase_rad: float = 0.0
 
-    def amplitude_at(self, load):
+    def amplitude_at(self, load: float) -> float:
         """0-peak amplitude (N·m) at ``load`` (0 = motoring, 1 = full load)."""
         return self.amplitude_no_load_nm + load * (self.amplitude_nm - self.amplitude_no_load_nm)
 
 
-def engine_orders(cylinders, strokes, max_order):
+def engine_orders(cylinders: int, strokes: int, max_order: float) -> np.ndarray:
     """Orders of the engine torque harmonics up to ``max_order``: k·2/strokes."""
     if strokes not in (2, 4) or cylinders < 1:
         raise RotorModelError(f'engine: {cylinders} cylinders, {strokes} strokes; '
@@ -64,13 +70,13 @@ def engine_orders(cylinders, strokes, max_order):
     return step * np.arange(1, int(np.floor(max_order / step + 1e-9)) + 1)
 
 
-def major_orders(cylinders, strokes, max_order):
+def major_orders(cylinders: int, strokes: int, max_order: float) -> np.ndarray:
     """Return the firing orders k·cylinders·2/strokes (even firing: cylinders in phase)."""
     step = 2.0 * cylinders / strokes
     return step * np.arange(1, int(np.floor(max_order / step + 1e-9)) + 1)
 
 
-def read_harmonics(rows, path='engine.harmonics'):
+def read_harmonics(rows: Iterable[Any], path: str = 'engine.harmonics') -> list[EngineHarmonic]:
     """
     Harmonic table rows -> EngineHarmonic list.
 
@@ -94,7 +100,8 @@ def read_harmonics(rows, path='engine.harmonics'):
     return table
 
 
-def engine_torques(harmonics, cylinders, strokes, load=1.0, per_cylinder=False):
+def engine_torques(harmonics: Iterable[EngineHarmonic], cylinders: int, strokes: int,
+                   load: float = 1.0, per_cylinder: bool = False) -> dict[float, complex]:
     """
     Complex engine torque per order: dict order -> N·m phasor at ``load``.
 
@@ -140,7 +147,7 @@ def _label(name):
     return shaft, x
 
 
-def torsional_links(model):
+def torsional_links(model: 'RotorModel') -> list[TorsionalLink]:
     """Every torsional link of a model (off-diagonal K or C between two 'rx' DOFs)."""
     cfg = model.config
     rx = np.array([i for i, n in enumerate(model.dofs.names) if n.endswith(':rx')])
@@ -188,20 +195,25 @@ class EngineOrderResult:
     outputs: list
     response: np.ndarray
 
-    def segment_torque_nm(self):
+    def segment_torque_nm(self) -> dict[str, np.ndarray]:
         """Per shaft/coupling: max |torque| over its links, (n_order, n_speed) N·m."""
         segments = {}
         for k, link in enumerate(self.links):
             segments.setdefault(link.segment, []).append(k)
         return {s: np.abs(self.torque_nm[:, :, ks]).max(axis=2) for s, ks in segments.items()}
 
-    def total_torque_nm(self):
+    def total_torque_nm(self) -> np.ndarray:
         """Sum over orders of |torque| (n_speed, n_link): the in-phase upper bound, N·m."""
         return np.abs(self.torque_nm).sum(axis=0)
 
 
-def engine_order_response(model, at, harmonics, speeds_rad_s, cylinders=None, strokes=None,
-                          load=1.0, per_cylinder=False, reaction=None, outputs=()):
+def engine_order_response(model: 'RotorModel', at: str,
+                          harmonics: Optional[Sequence[Union[EngineHarmonic,
+                                                             Mapping[str, Any]]]],
+                          speeds_rad_s: ArrayLike, cylinders: Optional[int] = None,
+                          strokes: Optional[int] = None, load: float = 1.0,
+                          per_cylinder: bool = False, reaction: Optional[str] = None,
+                          outputs: Sequence[DofSpec] = ()) -> EngineOrderResult:
     """
     Steady-state response to engine torque harmonics across a speed range.
 
@@ -226,6 +238,8 @@ def engine_order_response(model, at, harmonics, speeds_rad_s, cylinders=None, st
     if speeds.size == 0 or np.any(speeds <= 0):
         raise RotorModelError('speeds: engine-order response needs speeds > 0 rad/s')
     ratio = abs(shaft_speed_ratio(model, at))
+    # order -> torque phasor (N·m): one per speed (n_speed,), or one for all speeds
+    torques: Mapping[float, Union[complex, np.ndarray]]
     if harmonics is None:
         excitation = getattr(engine, 'excitation', None)
         if excitation is None:
@@ -234,8 +248,10 @@ def engine_order_response(model, at, harmonics, speeds_rad_s, cylinders=None, st
         torques = torque_harmonics(excitation, cylinders, strokes, ratio * speeds, load)
     else:
         if harmonics and isinstance(harmonics[0], dict):
-            harmonics = read_harmonics(harmonics)
-        torques = engine_torques(harmonics, cylinders, strokes, load, per_cylinder)
+            table = read_harmonics(harmonics)
+        else:   # a table of EngineHarmonic records already
+            table = cast(list[EngineHarmonic], harmonics)
+        torques = engine_torques(table, cylinders, strokes, load, per_cylinder)
     crank = model.dof(at, 'rx')
     links = torsional_links(model)
     out_rows = output_matrix(model, outputs) if len(outputs) else \

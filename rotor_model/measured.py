@@ -28,8 +28,10 @@ from dataclasses import dataclass
 import io
 import os
 import re
+from typing import Iterable, Optional, Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import FRF_KINDS, FRF_UNITS
 from rotor_model.input_files import MAX_TABLE_BYTES, read_text
@@ -43,6 +45,7 @@ FREQUENCY_UNITS = {'hz': 1.0, 'khz': 1e3, 'cpm': 1 / 60, 'rpm': 1 / 60,
 PHASE_UNITS = {'deg': np.pi / 180, 'degree': np.pi / 180, 'rad': 1.0}
 # Accelerometer labels: 'g' is the gram to pint, standard gravity to a test engineer.
 GRAVITY_LABELS = {'g': 'g_n', 'gs': 'g_n', "g's": 'g_n'}
+Path = Union[str, 'os.PathLike[str]']
 
 
 @dataclass
@@ -91,7 +94,7 @@ def _unit_factor(label, kind, where):
             f'equivalent): {err}') from err
 
 
-def kind_of_unit(label, where):
+def kind_of_unit(label: str, where: str) -> str:
     """FRF kind whose SI unit has the dimension of ``label``."""
     for kind in FRF_KINDS:
         try:
@@ -104,7 +107,7 @@ def kind_of_unit(label, where):
         f'{", ".join(FRF_UNITS.values())} (or their multiples: mm/N, g/N, in/s/lbf, ...)')
 
 
-def frequency_factor(label, where):
+def frequency_factor(label: str, where: str) -> float:
     """Factor taking a frequency in unit ``label`` to Hz."""
     key = label.strip().lower().replace(' ', '')
     if key not in FREQUENCY_UNITS:
@@ -165,7 +168,7 @@ def _uff_frf(dset, path, number):
     return MeasuredFRF(freq, values.astype(complex), kind, output, inp, str(path))
 
 
-def read_uff(path):
+def read_uff(path: Path) -> list[MeasuredFRF]:
     """Every FRF (dataset 58, function type 4) of a Universal File, in SI."""
     import pyuff
     if not os.path.isfile(path):
@@ -186,7 +189,8 @@ def read_uff(path):
     return [_uff_frf(dset, path, n) for n, dset in zip(numbers, sets)]
 
 
-def write_uff(path, frfs, description='rotor_model FRF'):
+def write_uff(path: Path, frfs: Iterable[MeasuredFRF],
+              description: str = 'rotor_model FRF') -> None:
     """
     Write FRFs as ASCII dataset 58 records (SI units, labels in ID lines 4/5).
 
@@ -295,7 +299,7 @@ def _csv_kind(path, unit, declared_kinds):
     return declared_kinds[0], 1.0
 
 
-def read_csv(path, kind=None):
+def read_csv(path: Path, kind: Optional[str] = None) -> list[MeasuredFRF]:
     """
     Read the FRFs of a CSV file (format in the module docstring), in SI.
 
@@ -332,7 +336,7 @@ def read_csv(path, kind=None):
     return frfs
 
 
-def write_csv(path, frfs):
+def write_csv(path: Path, frfs: Union[MeasuredFRF, Iterable[MeasuredFRF]]) -> None:
     """
     Write FRFs on one frequency grid as CSV in SI (format of :func:`read_csv`).
 
@@ -340,7 +344,7 @@ def write_csv(path, frfs):
     (``OUTPUT.real, OUTPUT.imag`` per FRF).
     """
     single = isinstance(frfs, MeasuredFRF)
-    frfs = [frfs] if single else list(frfs)
+    frfs = [frfs] if isinstance(frfs, MeasuredFRF) else list(frfs)
     first = frfs[0]
     for f in frfs[1:]:
         if f.frequency_hz.shape != first.frequency_hz.shape or \
@@ -360,7 +364,7 @@ def write_csv(path, frfs):
             fh.write(', '.join([f'{row[0]:.9g}'] + [f'{v:.9e}' for v in row[1:]]) + '\n')
 
 
-def load_measured(path, kind=None):
+def load_measured(path: Path, kind: Optional[str] = None) -> list[MeasuredFRF]:
     """Read the FRFs of a .uff/.unv (dataset 58) or .csv file: list of MeasuredFRF."""
     ext = os.path.splitext(str(path))[1].lower()
     if ext in ('.uff', '.unv'):
@@ -375,7 +379,7 @@ def load_measured(path, kind=None):
     raise RotorModelError(f'measured file {path!r}: extension {ext!r} is not .uff, .unv or .csv')
 
 
-def select(frfs, outputs):
+def select(frfs: Sequence[MeasuredFRF], outputs: Sequence[str]) -> list[MeasuredFRF]:
     """
     Pick the measured FRF for each requested output label, in order.
 
@@ -393,7 +397,8 @@ def select(frfs, outputs):
     return [by_label[o] for o in outputs]
 
 
-def overlap_mask(frequency_hz, f_min_hz, f_max_hz, where='measured FRF'):
+def overlap_mask(frequency_hz: ArrayLike, f_min_hz: float, f_max_hz: float,
+                 where: str = 'measured FRF') -> np.ndarray:
     """
     Boolean mask of the points of ``frequency_hz`` inside [f_min, f_max].
 
