@@ -22,6 +22,10 @@ from typing import Optional
 import pint
 from rotor_model.errors import echo, QuantityError
 
+# The unit constants both packages share (one place for each fact).
+NS = 1_000_000_000                      # ns per s: ROS stamps are integer nanoseconds
+RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)  # rpm per rad/s
+
 UREG = pint.UnitRegistry()
 
 MAX_TEXT = 200          # characters in a quantity string

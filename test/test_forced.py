@@ -6,7 +6,6 @@ import pytest
 from rotor_model.assembly import build_model
 from rotor_model.campbell import campbell
 from rotor_model.cli import main
-from rotor_model.commands import RPM_PER_RAD_S
 from rotor_model.config import load_config
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import (
@@ -21,6 +20,7 @@ from rotor_model.forced import (
     unbalance_force,
     unbalance_response,
 )
+from rotor_model.units import RPM_PER_RAD_S
 import scipy.sparse as sp
 import yaml
 

@@ -17,7 +17,6 @@ from rotor_model.config import load_config
 from rotor_model.errors import echo, RotorModelError, UsageError, WorkLimitError
 from rotor_model.units import parse_quantity
 
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 MAX_COUNT = 10_000          # any count option (modes, values)
 MAX_GRID_POINTS = 100_000   # COUNT of a MIN:MAX:COUNT grid
 # Work of one request in DOF x solves: an eigen-solve costs DOF x modes sought, one FRF or

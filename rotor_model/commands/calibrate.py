@@ -4,8 +4,9 @@ import io
 import pathlib
 
 from rotor_model import studies
-from rotor_model.commands import format_table, print_json, RPM_PER_RAD_S
+from rotor_model.commands import format_table, print_json
 from rotor_model.errors import RotorModelError
+from rotor_model.units import RPM_PER_RAD_S
 
 
 def register(sub):

@@ -9,11 +9,12 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from rotor_model.commands import print_json, RPM_PER_RAD_S
+from rotor_model.commands import print_json
 from rotor_model.commands.frf import model_for, split_list
 from rotor_model.correlation import correlate, format_table, measured_peaks_document, plot_overlay
 from rotor_model.errors import RotorModelError
 from rotor_model.measured import load_measured, select
+from rotor_model.units import RPM_PER_RAD_S
 import yaml
 
 

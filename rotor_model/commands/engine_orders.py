@@ -11,13 +11,14 @@ phase: 0 deg}, ...]`` (0-peak, full load; a plain list works too). Without
 import numpy as np
 from pydantic import ValidationError
 from rotor_model.assembly import build_model
-from rotor_model.commands import format_table, parse_range, print_json, RPM_PER_RAD_S
+from rotor_model.commands import format_table, parse_range, print_json
 from rotor_model.commands.frf import split_list
 from rotor_model.config import Engine, load_config, parse_yaml
 from rotor_model.engine_orders import engine_order_response, read_harmonics
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import stations_of
 from rotor_model.input_files import MAX_TABLE_BYTES, read_text
+from rotor_model.units import RPM_PER_RAD_S
 
 
 def register(sub):

@@ -11,9 +11,10 @@ import argparse
 
 import numpy as np
 from rotor_model import studies
-from rotor_model.commands import format_table, parse_range, positive_int, print_json, RPM_PER_RAD_S
+from rotor_model.commands import format_table, parse_range, positive_int, print_json
 from rotor_model.commands.campbell import progress_bar
 from rotor_model.errors import RotorModelError
+from rotor_model.units import RPM_PER_RAD_S
 
 _FRF_POINTS = 1500
 

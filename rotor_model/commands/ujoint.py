@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 from rotor_model.assembly import build_model
-from rotor_model.commands import format_table, parse_range, print_json, RPM_PER_RAD_S
+from rotor_model.commands import format_table, parse_range, print_json
 from rotor_model.commands.frf import split_list
 from rotor_model.commands.unbalance import command_unbalances
 from rotor_model.config import load_config
@@ -24,6 +24,7 @@ from rotor_model.ujoint_dynamics import (
     torsional_criticals,
     UNSTABLE_TOL,
 )
+from rotor_model.units import RPM_PER_RAD_S
 
 _RESPONSE_ORDERS = (1, 2, 4)
 

@@ -10,9 +10,10 @@ import sys
 
 import numpy as np
 from rotor_model.campbell import default_speed_range, RANGE_FACTOR
-from rotor_model.commands import format_table, load_model, parse_range, print_json, RPM_PER_RAD_S
+from rotor_model.commands import format_table, load_model, parse_range, print_json
 from rotor_model.errors import RotorModelError
 from rotor_model.ujoint_dynamics import classify_regions, modal_basis, stability_map
+from rotor_model.units import RPM_PER_RAD_S
 from tqdm import tqdm
 
 

@@ -1,6 +1,4 @@
-"""What every alarm monitor shares: the time base and the operator's number format."""
-
-NS = 1_000_000_000  # message stamps are integer ns
+"""What every alarm monitor shares: the operator's number format."""
 
 
 def fmt(value: float, digits: int = 1) -> str:

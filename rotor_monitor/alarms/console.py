@@ -14,6 +14,7 @@ import math
 import sys
 from typing import Any, Callable, Optional, TextIO
 
+from rotor_model.units import NS
 from rotor_monitor.records import (
     AlarmStatus,
     ERROR,
@@ -24,7 +25,6 @@ from rotor_monitor.records import (
     WARN,
 )
 
-NS = 1_000_000_000
 # Colour of each level (OK, WARN, ERROR, STALE), as an annunciator panel shows them.
 LEVEL_STYLES = ('green', 'bold yellow', 'bold white on red', 'magenta')
 # Events kept for the scrolling log of the console.

@@ -14,7 +14,8 @@ import math
 
 from rotor_model.errors import ConfigError
 from rotor_model.results import CriticalSpeed
-from rotor_monitor.alarms.common import fmt, NS
+from rotor_model.units import NS
+from rotor_monitor.alarms.common import fmt
 from rotor_monitor.alarms.speed_rate import SpeedRate
 from rotor_monitor.records import (
     AlarmEvent,

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
-from rotor_monitor.alarms.common import NS
+from rotor_model.units import NS
 from rotor_monitor.records import (
     AlarmLevel,
     AlarmStatus,
@@ -223,6 +223,11 @@ class SensorHealthMonitor:
     def now_ns(self) -> int | None:
         """Latest time seen (ns): data stamps or the clock given to :meth:`tick`."""
         return self._now_ns
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """Names of the vibration channels seen so far (each has counters and a level)."""
+        return tuple(self._channels)
 
     def tick(self, now_ns: int) -> None:
         """Advance the clock used for staleness (ns of the node clock)."""

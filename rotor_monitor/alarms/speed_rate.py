@@ -2,7 +2,7 @@
 import math
 
 import numpy as np
-from rotor_monitor.alarms.common import NS
+from rotor_model.units import NS
 
 
 class SpeedRate:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import math
 
 from rotor_model.errors import ConfigError
-from rotor_monitor.alarms.common import NS
+from rotor_model.units import NS
 from rotor_monitor.records import AlarmLevel, ERROR, OK, WARN
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
+from rotor_model.units import NS, RPM_PER_RAD_S
 from rotor_monitor.alarms import (
     AlertDangerAlarm,
     CriticalSpeedConfig,
@@ -46,7 +47,7 @@ from rotor_monitor.analysis.dsp import (
     SpectrumFrame,
     StreamingSpectrum,
 )
-from rotor_monitor.analysis.prediction import ModeTable, RPM_PER_RAD_S
+from rotor_monitor.analysis.prediction import ModeTable
 from rotor_monitor.analysis.shaft_angle import ShaftAngle
 from rotor_monitor.ingest.stamp_window import StampWindow, StampWindowConfig
 from rotor_monitor.records import (
@@ -61,7 +62,6 @@ from rotor_monitor.records import (
 )
 from rotor_monitor.ros.messages import TOPIC_SPEED, TOPIC_VIBRATION
 
-NS = 1_000_000_000
 # Vibration channels one comparator keeps monitors for: a flood of blocks with ever new
 # channel names must not grow its memory.
 MAX_CHANNELS = 256

@@ -13,8 +13,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 from rotor_model.errors import ConfigError
+from rotor_model.units import RPM_PER_RAD_S
 from rotor_monitor.analysis.order_tracking import DIRECTIONS, OrderPoint, OrderSpectrum
-from rotor_monitor.analysis.prediction import RPM_PER_RAD_S
 
 
 class SpeedBins:

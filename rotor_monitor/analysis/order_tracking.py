@@ -22,10 +22,10 @@ import math
 
 import numpy as np
 from rotor_model.errors import ConfigError
+from rotor_model.units import NS, RPM_PER_RAD_S
 from rotor_monitor.analysis.angle_resampling import angle_integral, boxcar_gain, integral_at
 from rotor_monitor.analysis.dsp import order_amplitudes, segment_spectra
-from rotor_monitor.analysis.prediction import RPM_PER_RAD_S
-from rotor_monitor.analysis.shaft_angle import NS, ShaftAngle, TWO_PI
+from rotor_monitor.analysis.shaft_angle import ShaftAngle, TWO_PI
 from rotor_monitor.records import SpeedSample, VibrationBlock
 
 DIRECTIONS = ('run-up', 'coast-down', 'steady')

@@ -15,9 +15,8 @@ from rotor_model.assembly import build_model
 from rotor_model.campbell import campbell, default_speeds
 from rotor_model.config import ConfigSource, load_config, RigConfig
 from rotor_model.errors import RotorModelError
+from rotor_model.units import RPM_PER_RAD_S
 from rotor_monitor.records import ModesAtSpeed, Prediction
-
-RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
 def compute_prediction(config: RigConfig | ConfigSource,

@@ -275,7 +275,8 @@ def prediction_covering(prediction: Prediction, rig: RigConfig,
     """
     from rotor_model.assembly import build_model
     from rotor_model.modal import modes
-    from rotor_monitor.analysis.prediction import as_received, compute_prediction, RPM_PER_RAD_S
+    from rotor_model.units import RPM_PER_RAD_S
+    from rotor_monitor.analysis.prediction import as_received, compute_prediction
     camp = prediction.campbell
     grid = np.asarray(camp.speeds_rpm, dtype=float)
     top, high = float(np.max(grid)), float(speed_range_rpm[1])

@@ -12,8 +12,8 @@ vibration on this angle.
 import math
 
 import numpy as np
+from rotor_model.units import NS
 
-NS = 1_000_000_000
 TWO_PI = 2.0 * math.pi
 
 

@@ -38,6 +38,7 @@ import matplotlib
 from matplotlib.figure import Figure
 import numpy as np
 from rotor_model.errors import RotorModelError
+from rotor_model.units import NS
 from rotor_monitor.campaign.catalog import Catalog, open_catalog
 from rotor_monitor.campaign.catalog_schema import (
     alarm_events,
@@ -49,7 +50,6 @@ from rotor_monitor.offline.report_figures import png_base64
 from rotor_monitor.offline.report_html import format_cell, html_table
 from rotor_monitor.offline.report_json import jsonable
 
-NS = 1_000_000_000
 LEVELS = ('WARN', 'ERROR', 'STALE')
 LEVEL_COLOURS = {'WARN': '#ffb300', 'ERROR': '#e53935', 'STALE': '#9e9e9e'}
 # A mode's drift counts only when its fitted change is this many standard errors.

@@ -21,8 +21,8 @@ ROS.
 from dataclasses import dataclass, field
 
 from rotor_model.errors import ConfigError
+from rotor_model.units import NS
 
-NS = 1_000_000_000
 FUTURE = 'future_stamp'
 PAST = 'past_stamp'
 JUMPS = 'time_jumps'

@@ -14,10 +14,10 @@ from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
+from rotor_model.units import NS
 from rotor_monitor.analysis.comparator import Comparator, ComparatorOutput
 from rotor_monitor.analysis.resonance import identify
 from rotor_monitor.analysis.resonance_pairing import compare
-from rotor_monitor.ingest.stamp_window import NS
 from rotor_monitor.offline.gate import reference_rpm
 from rotor_monitor.offline.order_replay import OrderPart
 from rotor_monitor.offline.result import ReplayResult, time_in_band

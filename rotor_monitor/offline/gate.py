@@ -11,7 +11,7 @@ from collections.abc import Callable
 import math
 from typing import Optional
 
-from rotor_monitor.analysis.prediction import RPM_PER_RAD_S
+from rotor_model.units import RPM_PER_RAD_S
 from rotor_monitor.ingest.stamp_window import JUMPS, StampWindow, StampWindowConfig
 from rotor_monitor.records import SpeedSample, VibrationBlock
 from rotor_monitor.ros import messages

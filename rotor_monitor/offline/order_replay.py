@@ -16,11 +16,11 @@ from typing import Optional
 
 import numpy as np
 from rotor_model.errors import RotorModelError
+from rotor_model.units import NS
 from rotor_monitor.alarms import SensorHealthMonitor
 from rotor_monitor.analysis.order_store import OrderSpectrumStore, OrderTrackStore, SpeedBins
 from rotor_monitor.analysis.order_tracking import OrderTracker
 from rotor_monitor.ingest.can_codec import RigCodec
-from rotor_monitor.ingest.stamp_window import NS
 from rotor_monitor.offline.gate import InputGate, reference_rpm
 from rotor_monitor.offline.reading import recording_pump, RecordingOpener
 from rotor_monitor.offline.sensor_problems import SensorProblems

@@ -55,11 +55,11 @@ from typing import Any, Optional
 
 from rotor_model.config import load_config, RigConfig
 from rotor_model.errors import RotorModelError
+from rotor_model.units import NS
 from rotor_monitor.analysis.prediction import as_received, compute_prediction
 from rotor_monitor.analysis.resonance_pairing import prediction_covering
 from rotor_monitor.ingest.can_codec import RigCodec
 from rotor_monitor.ingest.pump import FAILED, IngestPump, probe_recording
-from rotor_monitor.ingest.stamp_window import NS
 from rotor_monitor.offline.alarm_replay import (
     AlarmReplay,
     RERUN_COLUMN_ROWS,

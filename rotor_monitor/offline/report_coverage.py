@@ -11,13 +11,13 @@ from datetime import datetime, timezone
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
+from rotor_model.units import NS
 from rotor_monitor.offline.report_json import finite
 
 if TYPE_CHECKING:
     from rotor_monitor.offline.result import ReplayResult
     from rotor_monitor.offline.series import Intervals
 
-NS = 1_000_000_000
 
 
 def run_seconds(result: 'ReplayResult', stamp_ns: int | np.ndarray) -> float | np.ndarray:

@@ -14,8 +14,9 @@ the table helpers the campaign trend page shares.
 from collections.abc import Sequence
 import html
 
+from rotor_model.units import NS
 from rotor_monitor.alarms import ISO_20816_ZONES_MM_S
-from rotor_monitor.offline.report_coverage import NS, run_clock, wall_clock
+from rotor_monitor.offline.report_coverage import run_clock, wall_clock
 from rotor_monitor.offline.report_json import finite
 
 ZONE_TEXT = {'A': 'newly commissioned', 'B': 'unrestricted long-term operation',

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
+from rotor_model.units import NS
 from rotor_monitor.analysis.order_store import OrderSpectrumStore, OrderTrackStore, SpeedBins
 from rotor_monitor.analysis.resonance import MeasuredResonance
 from rotor_monitor.analysis.resonance_pairing import CriticalSpeedComparison
-from rotor_monitor.ingest.stamp_window import NS
 from rotor_monitor.offline.series import Cascade, Coverage, DecimatedSeries
 from rotor_monitor.records import AlarmEvent, AlarmStatus, Prediction
 

@@ -7,9 +7,9 @@ side reports the intervals, the order side drops the order-point columns
 they touch.
 """
 import numpy as np
+from rotor_model.units import NS
 from rotor_monitor.alarms import SensorHealthMonitor
 from rotor_monitor.analysis.order_tracking import OrderPoint
-from rotor_monitor.ingest.stamp_window import NS
 from rotor_monitor.offline.series import Intervals
 from rotor_monitor.records import VibrationBlock
 

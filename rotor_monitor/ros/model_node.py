@@ -24,7 +24,8 @@ from rcl_interfaces.msg import (
 )
 from rclpy.node import Node
 from rotor_model.errors import RotorModelError
-from rotor_monitor.analysis.prediction import compute_prediction, modes_at, RPM_PER_RAD_S
+from rotor_model.units import RPM_PER_RAD_S
+from rotor_monitor.analysis.prediction import compute_prediction, modes_at
 from rotor_monitor.records import AlarmStatus, ERROR, OK, WARN
 from rotor_monitor.ros import messages
 from rotor_monitor.ros.diagnostics import (
