@@ -83,7 +83,7 @@ def test_flood_of_bad_stamps_changes_nothing_but_the_counts():
     assert flooded.health.speed['nonfinite'] == n
     assert flooded.health.speed['time_backwards'] == 2 * n  # duplicates and backwards
     assert flooded.health.stream['time_backwards'] == n
-    levels = dict(flooded._sources())
+    levels = dict(flooded.level_key())
     assert levels['sensor_health/speed'] != STALE
     assert all(levels[f'sensor_health/{c}'] != STALE for c in ('de_y', 'de_z'))
 
@@ -99,7 +99,7 @@ def test_one_far_future_block_does_not_blind_monitoring():
     assert out.rejected == FUTURE
     run(comparator, pairs[5:])
     assert comparator.blocks_processed == len(pairs)
-    levels = dict(comparator._sources())
+    levels = dict(comparator.level_key())
     assert levels['sensor_health/speed'] in (OK, WARN)
     assert levels['sensor_health/de_y'] == OK
 
@@ -113,7 +113,7 @@ def test_new_channel_names_do_not_grow_the_comparator():
         out = comparator.on_vibration(replace(block, channels=(f'x{i}', f'y{i}')))
         rejected += out.rejected == 'channel_limit'
     assert len(comparator.levels) <= MAX_CHANNELS and rejected >= 50
-    assert len(comparator.health._channels) <= MAX_CHANNELS
+    assert len(comparator.health.channels) <= MAX_CHANNELS
 
 
 def test_stamp_window_follows_a_real_change_of_time_base_only():
