@@ -10,11 +10,13 @@ import argparse
 import json
 import math
 import sys
+from typing import Any, Iterable, Sequence
 
 import numpy as np
-from rotor_model.assembly import build_model
-from rotor_model.config import load_config
+from rotor_model.assembly import build_model, RotorModel
+from rotor_model.config import ConfigSource, load_config
 from rotor_model.errors import echo, RotorModelError, UsageError, WorkLimitError
+from rotor_model.results import Mode
 from rotor_model.units import parse_quantity
 
 MAX_COUNT = 10_000          # any count option (modes, values)
@@ -25,7 +27,7 @@ MAX_GRID_POINTS = 100_000   # COUNT of a MIN:MAX:COUNT grid
 WORK_LIMIT = 1e7
 
 
-def load_model(path, extra_stations=()):
+def load_model(path: ConfigSource, extra_stations: Iterable[str] = ()) -> RotorModel:
     """Load a rig config file and assemble it."""
     return build_model(load_config(path), extra_stations)
 
@@ -100,7 +102,7 @@ def parse_floats(text: str, name: str) -> list[float]:
     return values
 
 
-def check_mode_count(model, count: int, option: str = '--count') -> None:
+def check_mode_count(model: RotorModel, count: int, option: str = '--count') -> None:
     """
     Refuse more modes than ``model`` can give meaningfully: at most half its DOF.
 
@@ -115,7 +117,7 @@ def check_mode_count(model, count: int, option: str = '--count') -> None:
                          'or ask for fewer')
 
 
-def check_eigen_request(what: str, model, count: int, n_speeds: int = 1) -> None:
+def check_eigen_request(what: str, model: RotorModel, count: int, n_speeds: int = 1) -> None:
     """
     Refuse, before solving, ``count`` modes at ``n_speeds`` speeds that ``model`` cannot give.
 
@@ -156,20 +158,20 @@ def _clean(value):
     return value
 
 
-def print_json(document):
+def print_json(document: Any) -> None:
     """Print one JSON document on stdout (non-finite numbers become null)."""
     json.dump(_clean(document), sys.stdout, indent=1)
     sys.stdout.write('\n')
 
 
-def mode_record(mode):
+def mode_record(mode: Mode) -> dict[str, Any]:
     """JSON record of a Mode (CLI contract)."""
     return {'index': mode.index, 'frequency_hz': mode.frequency_hz,
             'damping_ratio': mode.damping_ratio, 'log_dec': mode.log_dec,
             'whirl': mode.whirl, 'family': mode.family}
 
 
-def format_table(headers, rows):
+def format_table(headers: Sequence[object], rows: Iterable[Sequence[object]]) -> str:
     """Plain-text table with right-aligned columns."""
     cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
@@ -178,6 +180,6 @@ def format_table(headers, rows):
     return '\n'.join(lines)
 
 
-def fmt_af(value):
+def fmt_af(value: float) -> str:
     """Amplification factor for people: 'inf' when undamped."""
     return 'undamped' if not math.isfinite(value) else f'{value:.1f}'
