@@ -42,6 +42,7 @@ def correlation(tmp_path_factory):
     return model, correlate(model, select(load_measured(str(csv)), OUTPUTS), HAMMER, OUTPUTS)
 
 
+@pytest.mark.slow
 def test_each_peak_pairs_with_its_own_mode(correlation):
     """Block modes with block modes, shaft pairs with shaft pairs, 352 Hz with the flywheel."""
     _, result = correlation
@@ -54,6 +55,7 @@ def test_each_peak_pairs_with_its_own_mode(correlation):
     assert all(abs(p.error_pct) < 12.0 for p in result.pairs)
 
 
+@pytest.mark.slow
 def test_unpaired_peaks_stay_out_of_the_calibration(correlation):
     """The calibration document fits only paired peaks; the rest are listed as unmatched."""
     _, result = correlation
