@@ -2,7 +2,8 @@
 Helpers several test modules share: rigs, codecs, CAN traffic, predictions, .rrd reading.
 
 Test modules import these with ``from helpers import ...`` (pytest puts test/ on the path),
-never from one another, so running one test file does not collect another's tests.
+never from one another, so running one test file does not collect another's tests. Nothing
+here imports ROS: the helpers of the tests on DDS (rclpy) are in ``ros_helpers.py``.
 """
 from dataclasses import dataclass
 import math
