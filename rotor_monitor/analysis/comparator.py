@@ -23,6 +23,7 @@ gap longer than the stale timeout).
 from collections import deque
 from dataclasses import dataclass, field
 import math
+from typing import Optional
 
 import numpy as np
 from rotor_model.units import NS, RPM_PER_RAD_S
@@ -145,7 +146,7 @@ class ComparatorOutput:
     rejected: str = ''
 
 
-def _row_median(values):
+def _row_median(values: np.ndarray) -> np.ndarray:
     """
     Return the median of each row of ``values`` (n_rows, n), as np.median(axis=1).
 
@@ -178,8 +179,8 @@ class Comparator:
         self.prediction: Prediction | None = None
         self._modes: ModeTable | None = None
         self._tracked_orders: np.ndarray | None = None
-        self._weights: tuple[tuple[int, float, tuple[float, float]] | None,
-                             np.ndarray | None] = (None, None)
+        # (grid size, second grid frequency, band) -> band_weights, the last one asked for
+        self._weights: tuple[tuple[int, float, tuple[float, float]], np.ndarray] | None = None
         self.channels: tuple[str, ...] = ()
         self._level_alarms: list[tuple[str, AlertDangerAlarm]] = []
         self.log: deque[AlarmEvent] = deque(maxlen=1000)
@@ -287,7 +288,7 @@ class Comparator:
                               for name in self.channels]
         return self._analyzer
 
-    def _orders(self):
+    def _orders(self) -> np.ndarray:
         """Orders tracked (n_orders,): 1x, the prediction's order lines, the configured extras."""
         if self._tracked_orders is None:
             orders = {1.0, *self.config.orders}
@@ -297,23 +298,25 @@ class Comparator:
             self._tracked_orders.setflags(write=False)
         return self._tracked_orders
 
-    def _band_weights(self, freqs_hz, band):
+    def _band_weights(self, freqs_hz: np.ndarray, band: tuple[float, float]) -> np.ndarray:
         """Return the overall-level weights (2, n_freq) of this grid and band (kept)."""
         key = (freqs_hz.size, float(freqs_hz[1]), band)
-        if self._weights[0] != key:
+        if self._weights is None or self._weights[0] != key:
             self._weights = (key, band_weights(freqs_hz, band))
         return self._weights[1]
 
-    def _analyse(self, frame, fs, out):
+    def _analyse(self, frame: SpectrumFrame, fs: float, out: ComparatorOutput) -> None:
         """Overall levels, order tracks, peaks and alarms of one spectrum segment."""
         cfg = self.config
         band = (cfg.spectrum.band_hz[0], min(cfg.spectrum.band_hz[1], 0.5 * fs))
         psd = frame.psd.T  # (n_channels, n_freq), contiguous
         acc, velocity = np.sqrt(self._band_weights(frame.freqs_hz, band) @ frame.psd)
         vel_mm_s = velocity * 1e3
-        fresh = self._speed.size and abs(frame.stamp_ns - self._speed.end_ns) <= \
+        end_ns = self._speed.end_ns
+        fresh = end_ns is not None and abs(frame.stamp_ns - end_ns) <= \
             cfg.critical.stale_timeout_s * NS
-        rpm = float(self._speed.omega_at(frame.stamp_ns)) * RPM_PER_RAD_S if fresh else math.nan
+        rpm = float(self._speed.omega_at(np.asarray(frame.stamp_ns))) * RPM_PER_RAD_S \
+            if fresh else math.nan
         amp_1x = phase_1x = (math.nan,) * len(self.channels)
         if rpm > 0 and cfg.order_tracks:
             orders = self._orders()
@@ -340,7 +343,7 @@ class Comparator:
             overall.append(OverallLevel(name, frame.stamp_ns, vel, a, amp, ph, rpm,
                                         monitor.alarm.level))
         out.overall.append(overall)
-        if good and rpm > 0 and self.prediction is not None:
+        if good and rpm > 0 and self._modes is not None:  # set with the prediction
             part = psd if len(good) == psd.shape[0] else psd[good]
             norm = _row_median(part[:, 1:])
             spectrum = (1.0 / np.where(norm > 0, norm, 1.0)) @ part / len(good)
@@ -351,15 +354,15 @@ class Comparator:
                               self._orders() * rpm / 60.0, band)
 
     # -- outputs ----------------------------------------------------------
-    def _sources(self):
+    def _sources(self) -> list[tuple[str, int]]:
         """Return [(source, level)] of every alarm source in statuses() order, no formatting."""
-        pairs = [(self.critical.SOURCE, self.critical.level)]
+        pairs: list[tuple[str, int]] = [(self.critical.SOURCE, self.critical.level)]
         pairs += [(source, alarm.level) for source, alarm in self._level_alarms]
         pairs.append((self.drift.SOURCE, self.drift.level))
         pairs += self.health.levels(self.channels)
         return pairs
 
-    def _status(self, source):
+    def _status(self, source: str) -> AlarmStatus:
         """Return the AlarmStatus of one source (without the first-out mark)."""
         if source == self.critical.SOURCE:
             return self.critical.status()
@@ -380,7 +383,7 @@ class Comparator:
         self.first_out.update(statuses)
         return self.first_out.mark(statuses)
 
-    def _finish(self, out, stamp_ns=None):
+    def _finish(self, out: ComparatorOutput, stamp_ns: Optional[int] = None) -> ComparatorOutput:
         """
         Add level-change events since the last call and log every event.
 
