@@ -1,6 +1,9 @@
 """``rotor-model campbell CONFIG [--speeds MIN:MAX:COUNT] [--orders ...] [--json] [--plot]``."""
+import argparse
 import sys
+from typing import Any, Callable, Optional
 
+from rotor_model.assembly import RotorModel
 from rotor_model.campbell import campbell, default_speed_range
 from rotor_model.commands import check_eigen_request, load_model, parse_floats, print_json
 from rotor_model.commands.critical_speeds import (
@@ -10,9 +13,10 @@ from rotor_model.commands.critical_speeds import (
     requested_speeds,
 )
 from rotor_model.commands.modes import warn_conditioning
+from rotor_model.results import CampbellResult
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``campbell`` subcommand."""
     p = sub.add_parser('campbell', help='Campbell diagram and critical speeds')
     p.add_argument('config', help='rig YAML file')
@@ -22,12 +26,12 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def progress_bar(label):
+def progress_bar(label: str) -> Optional[Callable[[int, int], None]]:
     """Return a progress callable(i, n) drawing on stderr when it is a terminal."""
     if not sys.stderr.isatty():
         return None
 
-    def show(i, n):
+    def show(i: int, n: int) -> None:
         filled = int(30 * i / n)
         sys.stderr.write(f'\r{label} [{"#" * filled}{"." * (30 - filled)}] {i}/{n}')
         if i == n:
@@ -36,7 +40,7 @@ def progress_bar(label):
     return show
 
 
-def compute(args):
+def compute(args: argparse.Namespace) -> tuple[RotorModel, CampbellResult]:
     """Run the Campbell analysis the arguments ask for."""
     model = load_model(args.config)
     warn_conditioning(model)
@@ -50,7 +54,7 @@ def compute(args):
     return model, result
 
 
-def campbell_document(result):
+def campbell_document(result: CampbellResult) -> dict[str, Any]:
     """Return the JSON document of the CLI contract."""
     return dict(analysis_document(result), **{
         'speeds_rpm': result.speeds_rpm,
@@ -60,7 +64,7 @@ def campbell_document(result):
     })
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Compute, print, and plot the Campbell diagram."""
     model, result = compute(args)
     if args.plot:

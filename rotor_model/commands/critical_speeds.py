@@ -1,5 +1,7 @@
 """``rotor-model critical-speeds CONFIG [--speeds MIN:MAX:COUNT] [--orders ...] [--json]``."""
+import argparse
 import math
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from rotor_model.campbell import default_speeds, GRID_STEP, RANGE_FACTOR
@@ -9,14 +11,18 @@ from rotor_model.commands import (
     parse_range,
     positive_int,
     print_json,
-    RPM_PER_RAD_S,
 )
+from rotor_model.results import CampbellResult
+from rotor_model.units import RPM_PER_RAD_S
+
+if TYPE_CHECKING:
+    from rotor_model.config import RigConfig
 
 MODE_ORDER = ('tracked modes are numbered by damped natural frequency at the first speed '
               '(rigid modes first)')
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``critical-speeds`` subcommand."""
     p = sub.add_parser('critical-speeds', help='critical speeds with API 684 margins')
     p.add_argument('config', help='rig YAML file')
@@ -25,7 +31,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def add_range_options(parser) -> None:
+def add_range_options(parser: argparse.ArgumentParser) -> None:
     """Add ``--speeds``, ``--orders``, ``--count``, ``--quiet`` (campbell and critical-speeds)."""
     parser.add_argument('--speeds', metavar='MIN:MAX:COUNT',
                         help=f'reference-shaft speed grid in rpm (default 0 to {RANGE_FACTOR:.2f} '
@@ -40,7 +46,7 @@ def add_range_options(parser) -> None:
                              'terminal)')
 
 
-def requested_speeds(args, config) -> np.ndarray:
+def requested_speeds(args: argparse.Namespace, config: 'RigConfig') -> np.ndarray:
     """Return the speed grid (rad/s) of ``--speeds``, or the library default grid."""
     if args.speeds:
         low, high, count = parse_range(args.speeds, '--speeds')
@@ -55,7 +61,7 @@ def fmt_zeta(value: float) -> str:
     return f'{value:.4f}' if abs(value) >= 5e-5 else f'{value:.1e}'
 
 
-def print_critical_table(result) -> None:
+def print_critical_table(result: CampbellResult) -> None:
     """Print the critical speeds of a CampbellResult as a table."""
     low, high = result.operating_range_rpm
     print(f'operating range {low:.0f}-{high:.0f} rpm')
@@ -73,7 +79,7 @@ def print_critical_table(result) -> None:
                         'req SM %', 'act SM %', 'API 684'], rows))
 
 
-def print_analysis(result) -> None:
+def print_analysis(result: CampbellResult) -> None:
     """Print how the grid was chosen, the critical-speed table and the instability onsets."""
     if result.speed_range_note:
         print(result.speed_range_note)
@@ -86,7 +92,7 @@ def print_analysis(result) -> None:
         print(f'UNSTABLE: {onset.describe()}')
 
 
-def analysis_document(result) -> dict:
+def analysis_document(result: CampbellResult) -> dict[str, Any]:
     """Return the JSON members campbell and critical-speeds share."""
     return {
         'orders': result.orders,
@@ -99,7 +105,7 @@ def analysis_document(result) -> dict:
     }
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Compute and print the critical speeds."""
     from rotor_model.commands.campbell import compute  # campbell imports this module
     model, result = compute(args)

@@ -4,27 +4,30 @@
 Frequency response functions at a fixed running speed; the excitation
 frequency grid and the speed are independent inputs.
 """
+import argparse
+from typing import Iterable, Mapping
+
 import numpy as np
-from rotor_model.assembly import build_model
+from rotor_model.assembly import build_model, RotorModel
 from rotor_model.commands import (
     check_work,
     format_table,
     parse_range,
     print_json,
-    RPM_PER_RAD_S,
     speed_rpm,
 )
 from rotor_model.commands.campbell import progress_bar
-from rotor_model.config import load_config
+from rotor_model.config import ConfigSource, load_config
 from rotor_model.errors import echo, InputFileError, UsageError
-from rotor_model.forced import frf, FRF_KINDS, FRF_UNITS, pick_peaks, stations_of
+from rotor_model.forced import DofSpec, frf, FRF_KINDS, FRF_UNITS, pick_peaks, stations_of
 from rotor_model.measured import MeasuredFRF, write_csv
+from rotor_model.units import RPM_PER_RAD_S
 
 # Frequencies per progress step of a long grid (about 0.1 s each on the example rig).
 FRF_BLOCK = 200
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``frf`` subcommand."""
     p = sub.add_parser('frf', help='frequency response functions (receptance/mobility/...)')
     p.add_argument('config', help='rig YAML file')
@@ -47,7 +50,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def split_list(text, name):
+def split_list(text: str, name: str) -> list[str]:
     """Split a comma-separated option into stripped non-empty items."""
     items = [t.strip() for t in text.split(',') if t.strip()]
     if not items:
@@ -55,13 +58,14 @@ def split_list(text, name):
     return items
 
 
-def model_for(config_path, specs):
+def model_for(config_path: ConfigSource, specs: Iterable[DofSpec]) -> RotorModel:
     """Load a config and build its model with the stations of ``specs`` as nodes."""
     cfg = load_config(config_path)
     return build_model(cfg, stations_of(cfg, specs))
 
 
-def plot_bode(freq_hz, responses, kind, path, title):
+def plot_bode(freq_hz: np.ndarray, responses: Mapping[str, np.ndarray], kind: str, path: str,
+              title: str) -> None:
     """Magnitude (log) and phase against frequency of complex FRFs {label: (n,)}, PNG."""
     from rotor_model.plots import plt, save_figure, wrapped
     fig, (mag, pha) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
@@ -82,7 +86,7 @@ def plot_bode(freq_hz, responses, kind, path, title):
     save_figure(fig, path, dpi=110)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Compute the FRFs and print, write or plot them."""
     outputs = split_list(args.output, '--output')
     low, high, count = parse_range(args.freqs, '--freqs')

@@ -1,6 +1,8 @@
 """``rotor-model modes CONFIG [--speed RPM] [--count N] [--json]``."""
+import argparse
 import sys
 
+from rotor_model.assembly import RotorModel
 from rotor_model.commands import (
     check_eigen_request,
     format_table,
@@ -8,13 +10,13 @@ from rotor_model.commands import (
     mode_record,
     positive_int,
     print_json,
-    RPM_PER_RAD_S,
 )
 from rotor_model.commands.critical_speeds import fmt_zeta
 from rotor_model.modal import conditioning_warnings, modes, ORDERING
+from rotor_model.units import RPM_PER_RAD_S
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``modes`` subcommand."""
     p = sub.add_parser('modes', help='natural frequencies and mode types at one speed')
     p.add_argument('config', help='rig YAML file')
@@ -25,7 +27,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def warn_conditioning(model) -> list[str]:
+def warn_conditioning(model: RotorModel) -> list[str]:
     """Print the model's conditioning warnings on stderr (one line each) and return them."""
     lines = conditioning_warnings(model)
     for line in lines:
@@ -33,7 +35,7 @@ def warn_conditioning(model) -> list[str]:
     return lines
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Solve and print the modes."""
     model = load_model(args.config)
     check_eigen_request('modes', model, args.count)

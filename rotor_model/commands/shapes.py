@@ -1,4 +1,8 @@
 """``rotor-model shapes CONFIG [--speed RPM] [--count N] [--family F] [--plot PNG] [--json]``."""
+import argparse
+from typing import Optional
+
+from rotor_model.assembly import RotorModel
 from rotor_model.commands import (
     check_mode_count,
     format_table,
@@ -6,14 +10,14 @@ from rotor_model.commands import (
     mode_record,
     positive_int,
     print_json,
-    RPM_PER_RAD_S,
 )
 from rotor_model.modal import LATERAL_SHARE, modes, ORDERING, physical_modes
-from rotor_model.results import FAMILIES
+from rotor_model.results import FAMILIES, Mode
 from rotor_model.shape_plot import dominant_part, plot_mode_shapes
+from rotor_model.units import RPM_PER_RAD_S
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``shapes`` subcommand."""
     p = sub.add_parser('shapes', help='mode shapes along the driveline (fig. 21)')
     p.add_argument('config', help='rig YAML file')
@@ -37,7 +41,8 @@ def _wanted(mode, family):
     return family is None or mode.family == family
 
 
-def select_modes(model, speed: float, count: int, family: str | None = None) -> list[list]:
+def select_modes(model: RotorModel, speed: float, count: int,
+                 family: Optional[str] = None) -> list[list[Mode]]:
     """
     Return the lowest ``count`` physical modes at ``speed`` (rad/s) as Mode groups.
 
@@ -62,7 +67,7 @@ def _record(model, group):
                          for m in group])
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Solve, list and (with --plot) draw the mode shapes."""
     model = load_model(args.config)
     check_mode_count(model, args.count)

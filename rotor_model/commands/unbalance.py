@@ -6,7 +6,9 @@ polar plots), response peaks with the half-power amplification factor and
 the API 684 separation margins. Without ``--at`` each sensor uses the
 ``unbalance`` list of its config entry.
 """
+import argparse
 import math
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 from rotor_model.assembly import build_model
@@ -17,16 +19,15 @@ from rotor_model.commands import (
     format_table,
     parse_range,
     print_json,
-    RPM_PER_RAD_S,
 )
 from rotor_model.commands.frf import split_list
-from rotor_model.config import load_config
+from rotor_model.config import load_config, RigConfig
 from rotor_model.errors import UsageError
 from rotor_model.forced import response_peaks, stations_of, Unbalance, unbalance_response
-from rotor_model.units import parse_quantity
+from rotor_model.units import parse_quantity, RPM_PER_RAD_S
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``unbalance`` subcommand."""
     p = sub.add_parser('unbalance', help='unbalance response (run-up prediction), API 684 AF')
     p.add_argument('config', help='rig YAML file')
@@ -48,7 +49,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def command_unbalances(args):
+def command_unbalances(args: argparse.Namespace) -> Optional[list[Unbalance]]:
     """Unbalances of --at/--me/--phase, or None when --at is not given."""
     if not args.at:
         if args.me or args.phase:
@@ -65,7 +66,7 @@ def command_unbalances(args):
             for at, me, ph in zip(args.at, args.me, phases)]
 
 
-def speed_grid(args, cfg):
+def speed_grid(args: argparse.Namespace, cfg: RigConfig) -> np.ndarray:
     """Return the reference speeds in rpm from --speeds or the operating range."""
     if args.speeds:
         low, high, count = parse_range(args.speeds, '--speeds')
@@ -77,7 +78,7 @@ def speed_grid(args, cfg):
     return np.linspace(0.01 * top, top, 400)
 
 
-def sensor_unbalances(cfg, name):
+def sensor_unbalances(cfg: RigConfig, name: str) -> list[Unbalance]:
     """Return the config ``unbalance`` list of sensor ``name`` as Unbalance records."""
     for sensor in cfg.sensors:
         if sensor.name == name:
@@ -89,7 +90,9 @@ def sensor_unbalances(cfg, name):
         f'(sensors[].unbalance: [{{at: STATION, me: KG*M, phase: DEG}}]); give --at/--me')
 
 
-def plot_runup(speeds_rpm, responses, peaks, op_rpm, path, title):
+def plot_runup(speeds_rpm: np.ndarray, responses: Mapping[str, np.ndarray],
+               peaks: Sequence[Mapping[str, Any]], op_rpm: Optional[tuple[float, float]],
+               path: str, title: str) -> None:
     """Bode (0-pk amplitude, phase) and polar plots of {sensor: (n,) complex}, PNG."""
     from rotor_model.plots import plt, save_figure, wrapped
     fig = plt.figure(figsize=(12, 6.5))
@@ -125,7 +128,7 @@ def plot_runup(speeds_rpm, responses, peaks, op_rpm, path, title):
     save_figure(fig, path, dpi=110)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Compute the unbalance responses, peaks and margins; print, plot."""
     cfg = load_config(args.config)
     given = command_unbalances(args)
@@ -153,7 +156,7 @@ def run(args):
         responses[name] = unbalance_response(model, unbalances, speeds, [name])[:, 0]
     op = cfg.operating_range
     op_rpm = (op.min * RPM_PER_RAD_S, op.max * RPM_PER_RAD_S) if op else None
-    peaks = []
+    peaks: list[dict[str, Any]] = []
     for name, x in responses.items():
         for p in response_peaks(speeds_rpm, x, op_rpm, args.prominence):
             peaks.append({'sensor': name, 'rpm': p.rpm, 'amplitude_0pk_m': p.amplitude_0pk_m,

@@ -1,4 +1,5 @@
 """``rotor-model validate CONFIG``: check a config and summarise the model."""
+import argparse
 import sys
 
 import numpy as np
@@ -10,14 +11,14 @@ from rotor_model.components import (
 )
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``validate`` subcommand."""
     p = sub.add_parser('validate', help='check a rig config and print a model summary')
     p.add_argument('config', help='rig YAML file')
     p.set_defaults(func=run)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Print nodes, DOF, masses and derived part stiffnesses."""
     model = load_model(args.config)
     cfg = model.config
