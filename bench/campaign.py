@@ -91,12 +91,14 @@ def main():
         write_bag(bag, args.minutes)
     full = {mode: run_child(bag, mode, os.path.join(workdir, f'full_{mode}'))
             for mode in FULL_MODES}
+    full_load = os.getloadavg()[0]
     data_s = full['rrd_columns']['data_s']
     factor = {mode: data_s / r['wall_s'] for mode, r in full.items()}
     print(f'full replay with replay.rrd + report.html, {args.minutes:g} min bag: '
           f'{full["rrd_columns"]["wall_s"]:.1f} s = {factor["rrd_columns"]:.1f}x real time '
           f'(target >= 100x; replay {full["rrd_columns"]["replay_s"]:.1f} s, report '
-          f'{full["rrd_columns"]["wall_s"] - full["rrd_columns"]["replay_s"]:.1f} s)')
+          f'{full["rrd_columns"]["wall_s"] - full["rrd_columns"]["replay_s"]:.1f} s; '
+          f'load average {full_load:.1f} on {os.cpu_count()} CPUs)')
     print(f'  baselines: one log call per value {factor["rrd_per_value"]:.1f}x '
           f'(columns / per value {factor["rrd_columns"] / factor["rrd_per_value"]:.2f}); '
           f'no .rrd {factor["no_rrd"]:.1f}x (.rrd cost '

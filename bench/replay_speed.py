@@ -163,6 +163,8 @@ def main():
                 f' ({c:.0f}, {0.5 / z:.1f})' for o, c, z, _, _ in RESONANCES
                 if o == order and abs(rpm / c - 1.0) < 0.05)
             for order, rpm, af in rep['resonances']))
+    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (the ratios need '
+          'an idle machine)')
     short, long_ = results['short'][1]['replay'], results['long'][1]['replay']
     print(f'peak RSS ratio {args.minutes:g} min / {args.short_minutes:g} min: '
           f'{long_["maxrss_mb"] / short["maxrss_mb"]:.2f} main, '
