@@ -96,30 +96,32 @@ class _GroupStream:
     Block k holds absolute sample indices [k*N, (k+1)*N) of every channel.
     """
 
-    def __init__(self, sensors, sample_rate_hz, block_size, frame_id):
+    def __init__(self, sensors: tuple[str, ...], sample_rate_hz: float, block_size: int,
+                 frame_id: str, anchor_ns: float) -> None:
         self.sensors = sensors
         self.column = {s: i for i, s in enumerate(sensors)}
         self.sample_rate_hz = sample_rate_hz
         self.block_size = block_size
         self.frame_id = frame_id
-        self.anchor_ns = None          # time of sample index 0 (float ns)
-        self.last_frame = {}           # sensor -> absolute frame index of its last frame
-        self.last_stamp = {}           # sensor -> stamp of its last frame
-        self.pending = {}              # block index -> (samples (N, n) float32, filled (n,))
+        self.anchor_ns = anchor_ns            # time of sample index 0 (float ns)
+        self.last_frame: dict[str, int] = {}  # sensor -> absolute frame index of its last frame
+        self.last_stamp: dict[str, int] = {}  # sensor -> stamp of its last frame
+        # block index -> [samples (N, n) float32, samples written per channel, complete channels]
+        self.pending: dict[int, list] = {}
         self.newest = 0                # one past the newest sample index written
 
-    def sample_time_ns(self, index):
+    def sample_time_ns(self, index: int) -> float:
         """Return the stamp (ns) of absolute sample ``index`` on this ADC's clock."""
         return self.anchor_ns + index * 1e9 / self.sample_rate_hz
 
-    def reset(self):
-        """Forget the clock and the counters (after a re-anchor); pending blocks must be out."""
-        self.anchor_ns = None
+    def reset(self, anchor_ns: float) -> None:
+        """Restart the clock at ``anchor_ns``, forget the counters; pending blocks must be out."""
+        self.anchor_ns = anchor_ns
         self.last_frame.clear()
         self.last_stamp.clear()
         self.newest = 0
 
-    def write(self, sensor, start, samples):
+    def write(self, sensor: str, start: int, samples: np.ndarray) -> None:
         """Put ``samples`` of ``sensor`` at absolute sample index ``start``."""
         n = self.block_size
         column = self.column[sensor]
@@ -127,7 +129,6 @@ class _GroupStream:
         for k in range(start // n, (end - 1) // n + 1):
             block = self.pending.get(k)
             if block is None:
-                # [samples (N, n_channels), samples written per channel, complete channels]
                 block = self.pending[k] = [
                     np.full((n, len(self.sensors)), np.nan, np.float32),
                     [0] * len(self.sensors), 0]
@@ -138,7 +139,7 @@ class _GroupStream:
                 block[2] += 1
         self.newest = max(self.newest, end)
 
-    def ready(self, lag):
+    def ready(self, lag: int) -> list[VibrationBlock]:
         """Pop the complete blocks and those ``lag`` samples overdue, in time order."""
         out = []
         while self.pending:
@@ -150,13 +151,13 @@ class _GroupStream:
             out.extend(self._blocks(k, block[0]))
         return out
 
-    def flush(self):
+    def flush(self) -> list[VibrationBlock]:
         """Pop every pending block (end of a replay or a re-anchor)."""
         out = [b for k in sorted(self.pending) for b in self._blocks(k, self.pending[k][0])]
         self.pending.clear()
         return out
 
-    def _blocks(self, k, samples):
+    def _blocks(self, k: int, samples: np.ndarray) -> list[VibrationBlock]:
         # Rows no channel has (a hole in the whole stream) split the block, so the
         # stamps show the gap; one channel's missing samples stay NaN.
         present = ~np.all(np.isnan(samples), axis=1)
@@ -231,22 +232,21 @@ class BlockAssembler:
         self.counters.bus_errors += 1
         self.counters.bus_off += int(bool(bus_off))
 
-    def _group(self, frame):
+    def _group(self, frame: SampleFrame) -> _GroupStream:
         group = self._groups.get(frame.group)
         if group is None:
             sensors = self.codec.sensor_groups.get(frame.group, (frame.sensor,))
             group = self._groups[frame.group] = _GroupStream(
-                sensors, frame.sample_rate_hz, self.block_size, self.frame_id)
+                sensors, frame.sample_rate_hz, self.block_size, self.frame_id,
+                self._anchor(frame, frame.samples.size))
         return group
 
-    def _samples(self, frame):
+    def _samples(self, frame: SampleFrame) -> list[VibrationBlock]:
         counters = self.counters
         counters.sample_frames += 1
         group = self._group(frame)
         n = frame.samples.size
-        out = []
-        if group.anchor_ns is None:
-            group.anchor_ns = self._anchor(frame, n)
+        out: list[VibrationBlock] = []
         index = self._frame_index(group, frame, n)
         if index is None:
             return out
@@ -256,8 +256,7 @@ class BlockAssembler:
             self.last_fault = f'{frame.sensor}: frame {residual / 1e6:+.1f} ms from the ' \
                 'sample clock, re-anchored (check sample_rate)'
             out.extend(self._flushed(group))
-            group.reset()
-            group.anchor_ns = self._anchor(frame, n)
+            group.reset(self._anchor(frame, n))
             index = max(frame.sequence, 0)
         else:
             group.anchor_ns += residual if residual < 0.0 else CLOCK_GAIN * residual
@@ -276,17 +275,17 @@ class BlockAssembler:
         return out
 
     @staticmethod
-    def _anchor(frame, n):
+    def _anchor(frame: SampleFrame, n: int) -> float:
         """Time (ns) of sample 0 if ``frame`` is frame number ``sequence`` of its ADC."""
         last_sample = (max(frame.sequence, 0) + 1) * n - 1
         return frame.stamp_ns - last_sample * 1e9 / frame.sample_rate_hz
 
-    def _flushed(self, group):
+    def _flushed(self, group: _GroupStream) -> list[VibrationBlock]:
         blocks = group.flush()
         self.counters.blocks += len(blocks)
         return blocks
 
-    def _frame_index(self, group, frame, n):
+    def _frame_index(self, group: _GroupStream, frame: SampleFrame, n: int) -> int | None:
         """
         Absolute frame index of ``frame`` on its ADC's clock, or None for a frame to drop.
 
@@ -313,7 +312,7 @@ class BlockAssembler:
             return None
         return index
 
-    def _speed(self, reading):
+    def _speed(self, reading: TachReading) -> list[SpeedSample]:
         counters = self.counters
         counters.tach_frames += 1
         last = self._tach.get(reading.shaft)
