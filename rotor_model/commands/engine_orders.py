@@ -8,20 +8,28 @@ phase: 0 deg}, ...]`` (0-peak, full load; a plain list works too). Without
 ``--harmonics`` the torque comes from the config's ``engine.excitation``
 (slider crank, firing, cylinder pressure CSV or Wiebe model).
 """
+import argparse
+from typing import Any
+
 import numpy as np
 from pydantic import ValidationError
 from rotor_model.assembly import build_model
 from rotor_model.commands import format_table, parse_range, print_json
 from rotor_model.commands.frf import split_list
 from rotor_model.config import Engine, load_config, parse_yaml
-from rotor_model.engine_orders import engine_order_response, read_harmonics
+from rotor_model.engine_orders import (
+    engine_order_response,
+    EngineHarmonic,
+    EngineOrderResult,
+    read_harmonics,
+)
 from rotor_model.errors import RotorModelError
 from rotor_model.forced import stations_of
 from rotor_model.input_files import MAX_TABLE_BYTES, read_text
 from rotor_model.units import RPM_PER_RAD_S
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``engine-orders`` subcommand."""
     p = sub.add_parser('engine-orders',
                        help='vibratory torque per shaft/coupling from engine harmonics')
@@ -48,12 +56,12 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def read_yaml(path: str, option: str):
+def read_yaml(path: str, option: str) -> Any:
     """Return the YAML document of the file ``path`` given to ``option``; one-line errors."""
     return parse_yaml(read_text(path, f'{option} file', MAX_TABLE_BYTES), f'{option}: {path}')
 
 
-def load_table(path):
+def load_table(path: str) -> list[EngineHarmonic]:
     """Harmonic table rows from a YAML file (``harmonics:`` list or a plain list)."""
     document = read_yaml(path, '--harmonics')
     rows = document.get('harmonics') if isinstance(document, dict) else document
@@ -78,7 +86,7 @@ def load_engine(path: str) -> Engine:
         raise RotorModelError(f'--engine: {path}: engine.{where}: {message}') from None
 
 
-def plot_torque(result, path, title):
+def plot_torque(result: EngineOrderResult, path: str, title: str) -> None:
     """Total torque per segment and per-order torque of the worst segment, PNG."""
     from rotor_model.plots import plt, save_figure, wrapped
     segments = result.segment_torque_nm()
@@ -101,7 +109,7 @@ def plot_torque(result, path, title):
     save_figure(fig, path, dpi=110)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Compute the engine-order response and print/plot it."""
     cfg = load_config(args.config)
     if args.engine:
@@ -161,7 +169,7 @@ def run(args):
         out_rows = []
         for j, name in enumerate(result.outputs):
             amplitude = np.abs(result.response[:, :, j])
-            o, i = np.unravel_index(int(np.argmax(amplitude)), amplitude.shape)
+            o, i = (int(n) for n in np.unravel_index(int(np.argmax(amplitude)), amplitude.shape))
             total = amplitude.sum(axis=0)
             k = int(np.argmax(total))
             out_rows.append([name, f'{total[k]:.4g}', f'{result.speeds_rpm[k]:.0f}',

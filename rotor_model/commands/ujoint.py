@@ -6,22 +6,26 @@ torque, the joints' bending couples of ``--torque`` and the unbalance forces
 F_imb (``--at/--me/--phase``, or the ``unbalance`` lists of the config's
 sensors), read at ``--output`` (sensors or STATION:DIR, default the sensors).
 """
+import argparse
 import math
+from typing import Any, Sequence
 
 import numpy as np
-from rotor_model.assembly import build_model
+from rotor_model.assembly import build_model, RotorModel
 from rotor_model.commands import format_table, parse_range, print_json
 from rotor_model.commands.frf import split_list
 from rotor_model.commands.unbalance import command_unbalances
-from rotor_model.config import load_config
+from rotor_model.config import load_config, RigConfig
 from rotor_model.errors import RotorModelError
-from rotor_model.forced import output_matrix, stations_of, Unbalance
+from rotor_model.forced import DofSpec, output_matrix, stations_of, Unbalance
 from rotor_model.ujoint import chain_harmonics, chain_kinematics, fluctuation_sweep
 from rotor_model.ujoint_dynamics import (
     build_ujoint_model,
     driveline_kinematics,
+    DrivelineKinematics,
     modal_basis,
     torsional_criticals,
+    UJointModel,
     UNSTABLE_TOL,
 )
 from rotor_model.units import RPM_PER_RAD_S
@@ -29,7 +33,7 @@ from rotor_model.units import RPM_PER_RAD_S
 _RESPONSE_ORDERS = (1, 2, 4)
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``ujoint`` subcommand."""
     p = sub.add_parser('ujoint', help='U-joint speed fluctuation of every shaft (eq. 4, fig. 8)')
     p.add_argument('config', help='rig YAML file')
@@ -61,7 +65,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def config_unbalances(cfg) -> list[Unbalance]:
+def config_unbalances(cfg: RigConfig) -> list[Unbalance]:
     """Every distinct entry of the config sensors' ``unbalance`` lists, as Unbalance records."""
     found: dict[tuple, Unbalance] = {}
     for sensor in cfg.sensors:
@@ -70,7 +74,8 @@ def config_unbalances(cfg) -> list[Unbalance]:
     return list(found.values())
 
 
-def segment_records(model, kin, harmonics):
+def segment_records(model: RotorModel, kin: DrivelineKinematics,
+                    harmonics: int) -> list[dict[str, Any]]:
     """One record per shaft: ratio extremes and eq. 4 harmonics (CLI JSON contract)."""
     records = []
     for shaft in (s.name for s in model.config.shafts):
@@ -85,7 +90,8 @@ def segment_records(model, kin, harmonics):
     return records
 
 
-def sweep_records(model, kin, degrees):
+def sweep_records(model: RotorModel, kin: DrivelineKinematics,
+                  degrees: np.ndarray) -> dict[str, Any]:
     """Peak-to-peak speed fluctuation (fraction of Ω_0) of every shaft vs a common joint angle."""
     out = []
     for shaft in (s.name for s in model.config.shafts):
@@ -96,7 +102,8 @@ def sweep_records(model, kin, degrees):
     return {'misalignment_deg': np.asarray(degrees), 'segments': out}
 
 
-def response_records(model, reduced, speed: float, outputs: list) -> list[dict]:
+def response_records(model: RotorModel, reduced: UJointModel, speed: float,
+                     outputs: Sequence[DofSpec]) -> list[dict[str, Any]]:
     """
     Order amplitudes (SI: m, rad) at ``outputs`` from the eq. 5 steady state at ``speed`` rad/s.
 
@@ -118,7 +125,8 @@ def response_records(model, reduced, speed: float, outputs: list) -> list[dict]:
     return records
 
 
-def compute(args):
+def compute(args: argparse.Namespace) -> tuple[RotorModel, DrivelineKinematics,
+                                              dict[str, Any]]:
     """Run the kinematics (and, with --speed, the dynamics) the arguments ask for."""
     cfg = load_config(args.config)
     outputs = split_list(args.output, '--output') if args.output else \
@@ -132,7 +140,7 @@ def compute(args):
     low, high, count = parse_range(args.sweep, '--sweep')
     if low < 0 or high >= 60:
         raise RotorModelError(f'--sweep {args.sweep}: angles must lie in 0 to 60 deg')
-    document = {
+    document: dict[str, Any] = {
         'rig': model.config.rig, 'reference': kin.reference,
         'joints': [{'name': j.name, 'input_shaft': j.input_shaft,
                     'output_shaft': j.output_shaft,
@@ -180,7 +188,7 @@ def _verdict(floquet: dict) -> str:
     return 'PARAMETRICALLY UNSTABLE'
 
 
-def plot_fluctuation(kin, document, path):
+def plot_fluctuation(kin: DrivelineKinematics, document: dict[str, Any], path: str) -> None:
     """Fig. 8 style: speed ratio of each distinct shaft over one turn, and the sweep."""
     from rotor_model.plots import plt, save_figure
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 7.5), dpi=110)
@@ -217,7 +225,7 @@ def plot_fluctuation(kin, document, path):
     save_figure(fig, path)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Compute, print and plot the U-joint kinematics."""
     model, kin, document = compute(args)
     if args.plot:

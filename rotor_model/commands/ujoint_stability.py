@@ -6,18 +6,28 @@ zero misalignment too (its own instability, e.g. rotating damping of a
 forward lateral mode, named with its mode and mechanism) or 'parametric'
 when the misalignment creates it (the nearest Floquet resonance condition).
 """
+import argparse
 import sys
+from typing import Any
 
 import numpy as np
+from rotor_model.assembly import RotorModel
 from rotor_model.campbell import default_speed_range, RANGE_FACTOR
 from rotor_model.commands import format_table, load_model, parse_range, print_json
 from rotor_model.errors import RotorModelError
-from rotor_model.ujoint_dynamics import classify_regions, modal_basis, stability_map
+from rotor_model.ujoint_dynamics import (
+    classify_regions,
+    modal_basis,
+    ModalBasis,
+    stability_map,
+    StabilityMap,
+    UnstableRegion,
+)
 from rotor_model.units import RPM_PER_RAD_S
 from tqdm import tqdm
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``ujoint-stability`` subcommand."""
     p = sub.add_parser('ujoint-stability',
                        help='parametric (Floquet) stability over speed x U-joint misalignment')
@@ -50,7 +60,7 @@ def _speeds_rpm(model, text):
     return np.linspace(0.1 * top / RANGE_FACTOR, top, 47)
 
 
-def compute(args):
+def compute(args: argparse.Namespace) -> tuple[RotorModel, ModalBasis, StabilityMap]:
     """Build the stability map the arguments ask for; returns (model, basis, map)."""
     model = load_model(args.config)
     low, high, count = parse_range(args.misalignment, '--misalignment')
@@ -65,7 +75,7 @@ def compute(args):
     bar = tqdm(total=rows * rpm.size, desc='floquet', unit='speed', file=sys.stderr,
                leave=False, disable=True if args.quiet else None)
 
-    def progress(done, total):
+    def progress(done: int, total: int) -> None:
         bar.update(done - bar.n)
     try:
         chart = stability_map(model, np.radians(np.linspace(low, high, count)),
@@ -76,7 +86,8 @@ def compute(args):
     return model, basis, chart
 
 
-def stability_document(model, basis, chart, regions):
+def stability_document(model: RotorModel, basis: ModalBasis, chart: StabilityMap,
+                       regions: list[UnstableRegion]) -> dict[str, Any]:
     """Return the JSON document: grid, spectral radius, growth rate, labelled unstable ranges."""
     return {'rig': model.config.rig, 'speeds_rpm': chart.speeds_rpm,
             'misalignment_deg': chart.misalignment_deg,
@@ -85,7 +96,7 @@ def stability_document(model, basis, chart, regions):
             'unstable_ranges': [r.as_dict() for r in regions]}
 
 
-def plot_stability(chart, path, title=''):
+def plot_stability(chart: StabilityMap, path: str, title: str = '') -> None:
     """Growth-rate map over speed × misalignment with the unstable region outlined."""
     from rotor_model.plots import plt, save_figure
     fig, ax = plt.subplots(figsize=(9, 5.5), dpi=110)
@@ -105,7 +116,7 @@ def plot_stability(chart, path, title=''):
     save_figure(fig, path)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     """Compute, print and plot the parametric stability chart."""
     model, basis, chart = compute(args)
     if args.plot:
