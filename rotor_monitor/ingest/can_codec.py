@@ -176,7 +176,7 @@ def _unit_factor(signal: Signal, table: dict[str, float], quantity: str,
     return factor
 
 
-def _natural_key(name):
+def _natural_key(name: str) -> list[int | str]:
     """Sort key that orders Sample2 before Sample10."""
     return [int(part) if part.isdigit() else part for part in re.split(r'(\d+)', name)]
 
@@ -318,7 +318,7 @@ class RigCodec:
                                   '.arxml or .sym file')
         return cls(database, channel_map)
 
-    def _message(self, name, what):
+    def _message(self, name: str, what: str) -> Message:
         try:
             return self.database.get_message_by_name(name)
         except KeyError:
@@ -430,7 +430,7 @@ class RigCodec:
         return self._can_message(message, values, stamp_s)
 
     @staticmethod
-    def _can_message(message, values, stamp_s):
+    def _can_message(message: Message, values: dict[str, float], stamp_s: float) -> can.Message:
         # Saturate at the signal range like the sensor's own encoder would.
         for signal in message.signals:
             low, high = signal.minimum, signal.maximum

@@ -31,7 +31,7 @@ frames per distinct shaft speed, accelerometer sample frames).
 from dataclasses import dataclass
 import math
 import re
-from typing import Union
+from typing import Optional, Union
 
 import can
 import numpy as np
@@ -48,6 +48,7 @@ from rotor_model.forced import (
     unbalance_response,
 )
 from rotor_model.modal import modes
+from rotor_model.results import Mode
 from rotor_model.units import parse_quantity
 from rotor_monitor.ingest.can_codec import ChannelMap, RigCodec
 from scipy.signal import lfilter
@@ -119,7 +120,7 @@ class SpeedProfile:
         return at_points[i] + omega[i] * tau + 0.5 * slope * tau ** 2
 
 
-def _number(text):
+def _number(text: str) -> str:
     """Put a space between a number and its unit ('60s' -> '60 s') for pint."""
     return re.sub(r'^([-+0-9.eE]+)([A-Za-z].*)$', r'\1 \2', text.strip())
 
@@ -230,13 +231,13 @@ class RigSimulator:
             raise RotorModelError('config has no sensors: add sensors (name, at, direction)')
         # (n_sensors, ndof): a sensor at a point of the block reads u + θ × r of its DOF.
         self.sensor_matrix = output_matrix(self.truth, self.sensors)
-        self._modes = {}
+        self._modes: dict[float, list[Mode]] = {}  # flexible modes by speed (rad/s)
 
-    def _unbalance_groups(self, omega_max):
+    def _unbalance_groups(self, omega_max: float) -> dict[float, list[Unbalance]]:
         """Disk unbalances grouped by |speed ratio|: {ratio: [Unbalance, ...]}."""
         eccentricity = self.excitation.balance_grade_mm_s * 1e-3 / omega_max
         shafts = {s.name: float(s.speed_ratio) for s in self.config.shafts}
-        groups = {}
+        groups: dict[float, list[Unbalance]] = {}
         for disk in self.config.disks:
             shaft = disk.at.split('@', 1)[0].strip()
             if shaft in shafts and disk.mass > 0.0:
@@ -244,7 +245,7 @@ class RigSimulator:
                     Unbalance(disk.at, disk.mass * eccentricity / abs(shafts[shaft])))
         return groups
 
-    def _engine_force(self):
+    def _engine_force(self) -> Optional[np.ndarray]:
         """Engine-order load vector (ndof,) per unit amplitude, or None without an engine."""
         model, exc = self.truth, self.excitation
         force = np.zeros(model.ndof, dtype=complex)
@@ -263,7 +264,7 @@ class RigSimulator:
             force[model.dof(f'{self.config.shafts[-1].name}@end', 'rx')] += torque
         return force if np.any(force) else None
 
-    def _engine_torques(self, omega):
+    def _engine_torques(self, omega: np.ndarray) -> Optional[dict[float, np.ndarray]]:
         """
         {order: (n,) complex N*m} of the config's engine.excitation at reference speeds ``omega``.
 
@@ -333,7 +334,7 @@ class RigSimulator:
         return SimulatedRun(t, speed, angle, acceleration.astype(np.float32), self.sensors, fs,
                             profile, np.array([m.frequency_hz for m in start_modes]))
 
-    def _flexible_modes(self, omega):
+    def _flexible_modes(self, omega: float) -> list[Mode]:
         """Return the true-rig flexible modes below 0.45 fs at ``omega`` rad/s (memoised)."""
         key = round(float(omega), 6)
         if key not in self._modes:
@@ -342,7 +343,8 @@ class RigSimulator:
                 if not m.is_rigid and 0.0 < m.frequency_hz < 0.45 * self.sample_rate_hz]
         return self._modes[key]
 
-    def _broadband(self, t, rpm, rng, segment_s=1.0):
+    def _broadband(self, t: np.ndarray, rpm: np.ndarray, rng: np.random.Generator,
+                   segment_s: float = 1.0) -> np.ndarray:
         """Resonator response of each true-rig mode to white noise, (n, n_sensors)."""
         out = np.zeros((t.size, len(self.sensors)))
         if self.excitation.broadband_rms_m_s2 <= 0.0 or t.size == 0:
@@ -372,7 +374,7 @@ class RigSimulator:
                               * 2 * math.pi * f / fs)
                 den = [1.0, -2.0 * pole.real, abs(pole) ** 2]
                 x[a:b], zi = lfilter([1.0 - abs(pole)], den, noise[r, a:b], zi=zi)
-            x *= self.excitation.broadband_rms_m_s2 / max(np.std(x), 1e-30)
+            x *= self.excitation.broadband_rms_m_s2 / max(float(np.std(x)), 1e-30)
             weight = shape[:, r, :].mean(axis=0)
             out += x[:, None] * (weight / max(weight.max(), 1e-30))[None, :]
         return out
