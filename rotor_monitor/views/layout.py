@@ -10,6 +10,8 @@ every panel. Every panel has at least half the window's width and a third of
 its height (readable at 1400 px): sensors and orders get a grid of panels,
 not one crowded plot. Entity paths are the ones :mod:`rerun_view` logs.
 """
+from collections.abc import Sequence
+
 import rerun as rr
 import rerun.blueprint as rrb
 from rerun.blueprint.visualizers import Visualizer
@@ -29,12 +31,12 @@ def order_name(order: float) -> str:
     return f'{order:g}x'
 
 
-def colours(names) -> list:
+def colours(names: Sequence[str]) -> list[tuple[str, str, tuple[int, int, int]]]:
     """Return (name, colour name, sRGB) for each series name, cycling SERIES_COLOURS."""
     return [(name, *SERIES_COLOURS[i % len(SERIES_COLOURS)]) for i, name in enumerate(names)]
 
 
-def titled(what: str, series: list) -> str:
+def titled(what: str, series: Sequence[tuple]) -> str:
     """Return ``what`` followed by each series' colour: 'what: pb_y blue, pb_z orange'."""
     if not series:
         return what
