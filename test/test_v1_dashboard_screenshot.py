@@ -168,11 +168,12 @@ def viewer(tmp_path_factory):
     subprocess.run([rerun_binary(), 'rrd', 'optimize', str(root / 'raw.rrd'), '-o',
                     str(root / 'run.rrd')], env=env, check=True, capture_output=True)
     web, grpc = free_port(), free_port()
+    server_log = open(root / 'rerun.log', 'w')
     server = subprocess.Popen(
         [rerun_binary(), '--serve-web', '--bind', LOOPBACK, '--web-viewer-port', str(web),
          '--port', str(grpc), str(root / 'run.rrd')],
         env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-        stderr=open(root / 'rerun.log', 'w'))
+        stderr=server_log)
     log = open(root / 'chromium.log', 'w')
     browser = subprocess.Popen(
         [CHROMIUM, '--headless', '--no-sandbox', '--use-angle=swiftshader',
@@ -211,6 +212,7 @@ def viewer(tmp_path_factory):
                 proc.kill()
                 proc.wait()
         log.close()
+        server_log.close()
 
 
 def settled(page, name, ready, timeout_s=SETTLE_S):
