@@ -64,12 +64,35 @@ def campaign_throughput(bags, workers, workdir):
     """Replay ``bags`` with ``workers`` local workers into a fresh catalog; return data_s/s."""
     from rotor_monitor.campaign.runner import campaign_replay, OK
     target = os.path.join(workdir, f'catalog_{workers}.sqlite')
+    if os.path.exists(target):  # a kept workdir: a fresh catalog, nothing skipped
+        os.remove(target)
     start = time.perf_counter()
     outcomes = campaign_replay(bags, CONFIG, target, os.path.join(workdir, f'reports_{workers}'),
                                workers=workers, stream=io.StringIO())
     wall = time.perf_counter() - start
     assert all(o.status == OK for o in outcomes), [o.error for o in outcomes if o.error]
     return sum(o.data_s for o in outcomes) / wall, wall
+
+
+def full_replay(workdir, minutes):
+    """Time the full replay of a ``minutes`` bag with .rrd and report against its baselines."""
+    bag = os.path.join(workdir, f'runup_{minutes:g}min')
+    if not os.path.exists(bag):
+        write_bag(bag, minutes)
+    full = {mode: run_child(bag, mode, os.path.join(workdir, f'full_{mode}'))
+            for mode in FULL_MODES}
+    full_load = os.getloadavg()[0]
+    data_s = full['rrd_columns']['data_s']
+    factor = {mode: data_s / r['wall_s'] for mode, r in full.items()}
+    print(f'full replay with replay.rrd + report.html, {minutes:g} min bag: '
+          f'{full["rrd_columns"]["wall_s"]:.1f} s = {factor["rrd_columns"]:.1f}x real time '
+          f'(target >= 100x; replay {full["rrd_columns"]["replay_s"]:.1f} s, report '
+          f'{full["rrd_columns"]["wall_s"] - full["rrd_columns"]["replay_s"]:.1f} s; '
+          f'load average {full_load:.1f} on {os.cpu_count()} CPUs)')
+    print(f'  baselines: one log call per value {factor["rrd_per_value"]:.1f}x '
+          f'(columns / per value {factor["rrd_columns"] / factor["rrd_per_value"]:.2f}); '
+          f'no .rrd {factor["no_rrd"]:.1f}x (.rrd cost '
+          f'{full["rrd_columns"]["wall_s"] - full["no_rrd"]["wall_s"]:+.1f} s)')
 
 
 def main():
@@ -79,6 +102,8 @@ def main():
     parser.add_argument('--bags', type=int, default=20, help='campaign bags')
     parser.add_argument('--bag-seconds', type=float, default=30.0, help='campaign bag length')
     parser.add_argument('--keep', default='', help='write the bags here and keep them')
+    parser.add_argument('--campaign-only', action='store_true',
+                        help='measure only the worker speed-up (not the 10-minute replay)')
     parser.add_argument('--child', nargs=3, metavar=('MODE', 'BAG', 'OUT'),
                         help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -86,23 +111,8 @@ def main():
         child(args.child[1], args.child[0], args.child[2])
         return 0
     workdir = args.keep or tempfile.mkdtemp(prefix='campaign_bench_')
-    bag = os.path.join(workdir, f'runup_{args.minutes:g}min')
-    if not os.path.exists(bag):
-        write_bag(bag, args.minutes)
-    full = {mode: run_child(bag, mode, os.path.join(workdir, f'full_{mode}'))
-            for mode in FULL_MODES}
-    full_load = os.getloadavg()[0]
-    data_s = full['rrd_columns']['data_s']
-    factor = {mode: data_s / r['wall_s'] for mode, r in full.items()}
-    print(f'full replay with replay.rrd + report.html, {args.minutes:g} min bag: '
-          f'{full["rrd_columns"]["wall_s"]:.1f} s = {factor["rrd_columns"]:.1f}x real time '
-          f'(target >= 100x; replay {full["rrd_columns"]["replay_s"]:.1f} s, report '
-          f'{full["rrd_columns"]["wall_s"] - full["rrd_columns"]["replay_s"]:.1f} s; '
-          f'load average {full_load:.1f} on {os.cpu_count()} CPUs)')
-    print(f'  baselines: one log call per value {factor["rrd_per_value"]:.1f}x '
-          f'(columns / per value {factor["rrd_columns"] / factor["rrd_per_value"]:.2f}); '
-          f'no .rrd {factor["no_rrd"]:.1f}x (.rrd cost '
-          f'{full["rrd_columns"]["wall_s"] - full["no_rrd"]["wall_s"]:+.1f} s)')
+    if not args.campaign_only:
+        full_replay(workdir, args.minutes)
     bags = []
     for i in range(args.bags):
         path = os.path.join(workdir, f'campaign_{i:02d}')

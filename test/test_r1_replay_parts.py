@@ -1,6 +1,4 @@
-"""
-The offline replay in its parts (issue 16): small modules, keyword results, logging not print.
-"""
+"""The offline replay in its parts (issue 16): small modules, keyword results, no print."""
 import ast
 import logging
 import os

@@ -90,7 +90,7 @@ class InputGate:
                   on_time: Optional[Callable[[int], None]] = None) -> tuple[
                       Callable[[SpeedSample], None], Callable[[VibrationBlock], None],
                       Callable[[int], None]]:
-        """Return the pump callbacks (speed, vibration, time) behind this gate (None: drop)."""
+        """Return the pump's speed, vibration and time callbacks behind this gate (None: drop)."""
         def speed(sample: SpeedSample) -> None:
             if self.speed(sample) and on_speed is not None:
                 on_speed(sample)

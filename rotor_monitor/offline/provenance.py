@@ -1,6 +1,4 @@
-"""
-Where a replay's inputs came from: file hashes and a bag's own metadata.
-"""
+"""Where a replay's inputs came from: file hashes and a bag's own metadata."""
 import hashlib
 from pathlib import Path
 from typing import Any
