@@ -22,7 +22,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _mode(index: int, frequency_hz: float) -> Mode:
-    """A lateral mode with a shape that tells it apart from the others (unit vector ``index``)."""
+    """Return a lateral mode whose shape is unit vector ``index`` (tells the modes apart)."""
     shape = np.zeros(4, dtype=complex)
     shape[index] = 1.0
     return Mode(index, complex(-0.01, 2 * np.pi * frequency_hz), frequency_hz, 0.01, 0.06,
@@ -54,10 +54,10 @@ def test_mypy_refuses_wrong_use_of_the_analyses(tmp_path):
         'from rotor_model.modal import modes\n'
         "model = build_model(load_config('rig.yaml'))\n"
         "found = modes(model, '3000 rpm')\n"                              # 7: str speed
-        "hz: float = modes(model, 0.0)[0].frequency_hz\n"
-        "text: str = campbell(model).critical_speeds[0].rpm\n"           # 9: float as str
+        'hz: float = modes(model, 0.0)[0].frequency_hz\n'
+        'text: str = campbell(model).critical_speeds[0].rpm\n'           # 9: float as str
         "h = frf(model, 'pb@start:y', ['pb@start:y'], [1.0, 2.0], speed_rad_s=None)\n"  # 10
-        "build_model(model)\n")                                          # 11: not a RigConfig
+        'build_model(model)\n')                                          # 11: not a RigConfig
     done = subprocess.run([sys.executable, '-m', 'mypy', '--config-file', 'mypy.ini',
                            str(snippet)], cwd=ROOT, capture_output=True, text=True, timeout=600)
     lines = sorted({int(line.split(':')[1]) for line in done.stdout.splitlines()

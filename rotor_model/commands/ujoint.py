@@ -125,8 +125,8 @@ def response_records(model: RotorModel, reduced: UJointModel, speed: float,
     return records
 
 
-def compute(args: argparse.Namespace) -> tuple[RotorModel, DrivelineKinematics,
-                                              dict[str, Any]]:
+def compute(
+        args: argparse.Namespace) -> tuple[RotorModel, DrivelineKinematics, dict[str, Any]]:
     """Run the kinematics (and, with --speed, the dynamics) the arguments ask for."""
     cfg = load_config(args.config)
     outputs = split_list(args.output, '--output') if args.output else \
