@@ -516,7 +516,18 @@ def calibrate(document, measured, paths, bounds, speed=0.0, count=None, max_iter
         if not lo < hi or not lo <= x <= hi:
             raise RotorModelError(f'parameter {path!r}: start value {x:g} must lie within the '
                                   f'bounds {lo:g}..{hi:g} (low < high)')
-    count = count or max(12, 3 * len(measured) + 6)
+    if count is None:
+        # Enough modes to hold every peak's mode: the one a correlation named (model_hz) may
+        # lie above the lowest 3n + 6 (a 352 Hz flywheel mode is the 15th of SmEARF).
+        count = max(12, 3 * len(measured) + 6)
+        top_hz = 1.2 * max(max(m.frequency_hz, m.model_hz) for m in measured)
+        nominal = build(document)
+        while count < nominal.ndof:
+            found = _elastic(nominal, speed, count)
+            if found and found[-1].frequency_hz >= top_hz:
+                break
+            count *= 2
+        count = min(count, nominal.ndof)
     fm = np.array([m.frequency_hz for m in measured])
     state = {}
 
