@@ -70,7 +70,7 @@ lint: $(STAMP)
 
 # The quick loop while editing: everything not marked slow (> ~5 s) or ros (rclpy/DDS).
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -p no:cacheprovider -m "not slow and not ros" test
+	$(BIN)/python -m pytest -q -p no:cacheprovider -n 2 -m "not slow and not ros" test
 
 # The docs site (MkDocs Material, offline): references generated from the code; open site/index.html.
 docs: $(STAMP)

@@ -73,6 +73,7 @@ setup(
         'test': [
             'pytest>=7',
             'pytest-timeout>=2.2',
+            'pytest-xdist>=3.5,<4',
             'hypothesis>=6.100',
             'mcap-ros2-support>=0.5',
             'mypy>=1.10',

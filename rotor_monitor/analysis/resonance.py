@@ -48,7 +48,12 @@ class ResonanceConfig:
     point-to-point scatter (dB) of the track around the peak (noise);
     ``max_phase_step_deg`` largest median phase step between neighbouring
     track points inside the half-power band (a resonance turns its phase
-    smoothly by about 90 deg over the band); ``leakage_db`` a peak this
+    smoothly by about 90 deg over the band); ``min_phase_change_deg``
+    smallest phase swing across the half-power band of a peak with a
+    tachometer phase reference (a single mode turns 90 deg between its
+    half-power points; a hump of forced response or of another mode's
+    broadband leakage into the order track barely turns; without a tach
+    the test is skipped); ``leakage_db`` a peak this
     far below a peak of another order at the same speed is that order's
     leakage; ``merge_pct`` peaks of one order within this speed difference
     are one resonance; ``search_pct`` how far (%) a measured critical may be
@@ -65,6 +70,7 @@ class ResonanceConfig:
     leakage_db: float = 20.0
     scatter_ratio: float = 4.0
     max_phase_step_deg: float = 30.0
+    min_phase_change_deg: float = 60.0
     merge_pct: float = 3.0
     search_pct: float = DEFAULT_TOLERANCE_PCT
     min_af: float = api684.MIN_AF_FOR_MARGIN
@@ -287,6 +293,8 @@ def identify(store: OrderTrackStore, config: ResonanceConfig = ResonanceConfig()
                 for hp in track_peaks(rpm, disp, config, vector):
                     phase = _phase_change(rpm, vector, hp) \
                         if store.phase_references == {'tach'} else math.nan
+                    if phase < config.min_phase_change_deg:   # False for NaN: no tach
+                        continue
                     acceleration = float(np.interp(hp.rpm, rpm, amplitude))
                     candidates.append(_Peak(order, direction, channel, hp, hp.amplitude / floor,
                                             phase, acceleration))
