@@ -30,10 +30,10 @@ import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rotor_model.results import CampbellResult, CriticalSpeed, TrackedMode  # noqa: E402
-from rotor_monitor.ros import messages  # noqa: E402
 from rotor_monitor.analysis.comparator import Comparator  # noqa: E402
 from rotor_monitor.analysis.dsp import segment_spectra, SpectrumConfig  # noqa: E402
 from rotor_monitor.records import Prediction, SpeedSample, VibrationBlock  # noqa: E402
+from rotor_monitor.ros import messages  # noqa: E402
 from rotor_monitor.ros.comparator_node import ComparatorNode  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from tqdm import tqdm  # noqa: E402
