@@ -16,6 +16,7 @@ import os
 import pathlib
 import sys
 import traceback
+from typing import Optional, Sequence
 
 from rotor_model.errors import RotorModelError, UsageError
 
@@ -40,12 +41,13 @@ COMMANDS = (
 )
 
 
-def command_name(module):
+def command_name(module: str) -> str:
     """CLI name of a command module: ``...critical_speeds`` -> ``critical-speeds``, no ``_cmd``."""
     return module.rsplit('.', 1)[1].removesuffix('_cmd').replace('_', '-')
 
 
-def build_parser(prog, description, commands, only=None):
+def build_parser(prog: str, description: str, commands: Sequence[str],
+                 only: Optional[str] = None) -> argparse.ArgumentParser:
     """
     Return an argparse parser with the subcommands of ``commands`` (module names).
 
@@ -131,7 +133,10 @@ def check_outputs(args: argparse.Namespace, options: dict[str, tuple[str, ...]])
             check_output_file(path, '--' + dest.replace('_', '-'), suffixes)
 
 
-def run(prog, description, commands, argv=None, errors=(RotorModelError,), outputs=None):
+def run(prog: str, description: str, commands: Sequence[str],
+        argv: Optional[Sequence[str]] = None,
+        errors: tuple[type[BaseException], ...] = (RotorModelError,),
+        outputs: Optional[dict[str, tuple[str, ...]]] = None) -> int:
     """
     Parse ``argv``, run the chosen subcommand and return the exit status.
 
@@ -174,7 +179,7 @@ def _run(prog, description, commands, argv, errors, outputs):
         return 130
 
 
-def main(argv=None):
+def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the ``rotor-model`` CLI; returns the process exit status."""
     # Figures are only ever saved to files: a non-interactive backend unless the user chose
     # one (set here, not at import of rotor_model.plots, so library users keep theirs).

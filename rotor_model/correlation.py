@@ -13,6 +13,7 @@ FRF shape correlation is FRAC = |Σ H_m*·H_a|² / (Σ|H_m|²·Σ|H_a|²) over t
 common frequency points (1 for identical shapes, any scaling ignored).
 """
 from dataclasses import dataclass, field
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from rotor_model.errors import RotorModelError
@@ -20,6 +21,9 @@ from rotor_model.forced import frf, FRF_UNITS, output_matrix, pick_peaks
 from rotor_model.measured import overlap_mask
 from rotor_model.modal import mac
 from rotor_model.pairing import pair
+
+if TYPE_CHECKING:
+    from rotor_model.assembly import RotorModel
 
 # The part of an FRF in quadrature with the force (receptance phase -90 deg at resonance):
 # imaginary for receptance and accelerance (-omega^2 H), real for mobility (i omega H).
@@ -68,7 +72,7 @@ class CorrelationResult:
     pairs: list
     unpaired_hz: list
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no FRF arrays)."""
         return {
             'speed_rpm': self.speed_rpm, 'kind': self.kind, 'input': self.input_dof,
@@ -80,7 +84,7 @@ class CorrelationResult:
         }
 
 
-def frac(measured, computed):
+def frac(measured: np.ndarray, computed: np.ndarray) -> float:
     """Frequency response assurance criterion of two complex (n,) FRFs."""
     hm = np.asarray(measured, dtype=complex)
     ha = np.asarray(computed, dtype=complex)
@@ -115,8 +119,9 @@ def _merge_peaks(per_output, tolerance_pct):
     return merged
 
 
-def correlate(model, measured: list, input_dof: str, outputs: list, speed_rad_s: float = 0.0,
-              prominence_db: float = 6.0, floor_db: float = 40.0, max_error_pct: float = 15.0,
+def correlate(model: 'RotorModel', measured: list, input_dof: str, outputs: list,
+              speed_rad_s: float = 0.0, prominence_db: float = 6.0, floor_db: float = 40.0,
+              max_error_pct: float = 15.0,
               freq_range_hz: tuple | None = None, merge_pct: float = 2.0) -> CorrelationResult:
     """
     Correlate measured FRFs of one input with the model.
@@ -196,7 +201,7 @@ def correlate(model, measured: list, input_dof: str, outputs: list, speed_rad_s:
         pairs=pairs, unpaired_hz=unpaired)
 
 
-def format_table(result):
+def format_table(result: CorrelationResult) -> str:
     """Plain-text correlation table: one row per measured peak, then FRAC."""
     lines = [f'{"measured Hz":>12} {"model Hz":>10} {"error %":>8} {"mode":>5} '
              f'{"family":<10} {"whirl":<9} outputs']
@@ -210,7 +215,7 @@ def format_table(result):
     return '\n'.join(lines)
 
 
-def measured_peaks_document(result, source=''):
+def measured_peaks_document(result: CorrelationResult, source: str = '') -> dict[str, Any]:
     """
     Measured peak frequencies for ``rotor-model calibrate --measured``.
 
@@ -231,7 +236,7 @@ def measured_peaks_document(result, source=''):
     return document
 
 
-def plot_overlay(result, path):
+def plot_overlay(result: CorrelationResult, path: str) -> None:
     """
     Measured and computed FRF magnitude and phase per output (fig. 15 style), PNG.
 

@@ -1,20 +1,27 @@
 """Campbell diagram plot (report figs. 18 and 22) and shared figure helpers."""
+import os
 import textwrap
+from typing import Optional, TYPE_CHECKING, Union
 
 import matplotlib.pyplot as plt
 from rotor_model.errors import RotorModelError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+    from rotor_model.results import CampbellResult
 
 FAMILY_COLOURS = {'lateral': 'tab:blue', 'torsional': 'tab:red', 'axial': 'tab:green',
                   'body': 'tab:purple', 'coupled': 'tab:orange', 'rigid': 'grey'}
 WHIRL_STYLES = {'forward': '-', 'backward': '--', 'none': '-.'}
 
 
-def wrapped(title, width=90):
+def wrapped(title: str, width: int = 90) -> str:
     """Return ``title`` broken into lines of at most ``width`` characters (long rig names)."""
     return '\n'.join(textwrap.fill(line, width) for line in str(title).split('\n'))
 
 
-def plot_campbell(result, path, title: str = '') -> None:
+def plot_campbell(result: 'CampbellResult', path: Union[str, os.PathLike],
+                  title: str = '') -> None:
     """
     Write the Campbell diagram of a CampbellResult to ``path`` (PNG).
 
@@ -91,7 +98,8 @@ def _campbell_legend(result):
     return handles
 
 
-def save_figure(fig, path, dpi=None):
+def save_figure(fig: 'Figure', path: Union[str, os.PathLike],
+                dpi: Optional[float] = None) -> None:
     """Save ``fig`` as PNG and close it; an unwritable path is a RotorModelError."""
     try:
         fig.savefig(path, dpi=dpi)

@@ -8,11 +8,16 @@ other), each labelled with its frequency in Hz and in rpm (cycles per
 minute), family and whirl.
 """
 from dataclasses import replace
+import os
+from typing import Any, TYPE_CHECKING, Union
 
 import numpy as np
 from rotor_model.config import DIRECTIONS
 from rotor_model.plots import FAMILY_COLOURS, plt, save_figure, wrapped
 from rotor_model.results import Mode
+
+if TYPE_CHECKING:
+    from rotor_model.assembly import RotorModel
 
 _Y, _RZ, _Z, _RY, _X, _RX = range(6)
 # Torsion is drawn as the rim displacement at this radius (m), comparable with translations.
@@ -28,7 +33,7 @@ def _phase(*parts):
     return np.conj(peak) / abs(peak)
 
 
-def shape_lines(model, mode):
+def shape_lines(model: 'RotorModel', mode: Mode) -> dict[str, dict[str, dict[str, Any]]]:
     """
     Real mode-shape curves of one Mode along the rig x axis.
 
@@ -73,7 +78,7 @@ def shape_lines(model, mode):
     return {'shafts': shafts, 'bodies': bodies}
 
 
-def mode_label(mode) -> str:
+def mode_label(mode: Union[Mode, list[Mode], tuple[Mode, ...]]) -> str:
     """'131.7 Hz = 7901 rpm, lateral, forward' for a Mode, '58.0 / 58.7 Hz = ...' for a pair."""
     group = mode if isinstance(mode, (list, tuple)) else [mode]
     hz = ' / '.join(f'{m.frequency_hz:.1f}' for m in group)
@@ -104,7 +109,8 @@ def _plane_share(mode):
     return min(v, w) / (v + w) if v + w > 0 else 0.0
 
 
-def plot_mode_shapes(model, found: list, path, title: str = '', speed_rpm: float = 0.0) -> None:
+def plot_mode_shapes(model: 'RotorModel', found: list, path: Union[str, os.PathLike],
+                     title: str = '', speed_rpm: float = 0.0) -> None:
     """
     Write the mode shapes of ``found`` to ``path`` (PNG).
 
@@ -146,14 +152,14 @@ def plot_mode_shapes(model, found: list, path, title: str = '', speed_rpm: float
     save_figure(fig, path)
 
 
-def dominant_part(model, mode):
-    """Name of the shaft or body carrying the most kinetic energy in ``mode``."""
+def dominant_part(model: 'RotorModel', mode: Mode) -> tuple[str, float]:
+    """Name of the shaft or body carrying the most kinetic energy in ``mode``, and its share."""
     shape = np.asarray(mode.shape)
     kinetic = np.real(np.conj(shape) * (model.M @ shape))
-    parts = {}
+    parts: dict[str, float] = {}
     for i, name in enumerate(model.dofs.names):
         owner = name.split('@')[0] if '@' in name else name.split(':')[0]
         parts[owner] = parts.get(owner, 0.0) + kinetic[i]
     total = sum(parts.values()) or 1.0
-    owner = max(parts, key=parts.get)
+    owner = max(parts, key=parts.__getitem__)
     return owner, parts[owner] / total

@@ -30,14 +30,16 @@ from dataclasses import dataclass, field, replace
 import math
 import pathlib
 import re
+from typing import Optional, Union
 
 import numpy as np
 from rotor_model.assembly import build_model, RotorModel
 from rotor_model.campbell import track_modes
-from rotor_model.config import load_config, load_document
+from rotor_model.config import ConfigSource, load_config, load_document
 from rotor_model.errors import RotorModelError
 from rotor_model.modal import mac, modes
 from rotor_model.pairing import follow_shapes
+from rotor_model.results import Mode
 from rotor_model.units import UREG
 from scipy.optimize import least_squares, linear_sum_assignment
 import scipy.sparse.linalg as sla
@@ -346,7 +348,9 @@ class Sensitivity:
     normalised: float
 
 
-def sensitivities(document, paths, speed=0.0, count=10, model=None, found=None):
+def sensitivities(document: dict, paths: Sequence[str], speed: float = 0.0, count: int = 10,
+                  model: Optional[RotorModel] = None, found: Optional[Sequence[Mode]] = None,
+                  ) -> tuple[Sequence[Mode], dict[str, list[Sensitivity]]]:
     """
     Analytic eigenvalue sensitivities of the lowest ``count`` elastic modes.
 
@@ -388,7 +392,7 @@ class MeasuredMode:
     model_hz: float = 0.0
 
 
-def load_measured(source):
+def load_measured(source: ConfigSource) -> tuple[list[MeasuredMode], float]:
     """
     Read measured natural frequencies.
 
@@ -421,7 +425,8 @@ def load_measured(source):
     return found, speed_rpm * 2.0 * math.pi / 60.0
 
 
-def pair_modes(measured, predicted, reference=None):
+def pair_modes(measured: Sequence[MeasuredMode], predicted: Sequence[Mode],
+               reference: Optional[Sequence[Mode]] = None) -> list[Mode]:
     """
     Pair measured to predicted modes one-to-one by frequency and family.
 
@@ -463,6 +468,8 @@ def pair_modes(measured, predicted, reference=None):
         total = cost[rows, cols].sum() + _SHIFT_PENALTY * len(fm) * abs(shift)
         if best is None or total < best[0]:
             best = (total, rows, cols)
+    # An empty ``measured`` returned above (all() of nothing), so the loop ran at least once.
+    assert best is not None
     _, rows, cols = best
     return [predicted[j] for _, j in sorted(zip(rows, cols))]
 
@@ -497,7 +504,9 @@ class CalibrationResult:
     cost: float
 
 
-def calibrate(document, measured, paths, bounds, speed=0.0, count=None, max_iterations=40):
+def calibrate(document: dict, measured: Sequence[MeasuredMode], paths: Sequence[str],
+              bounds: Sequence[tuple[float, float]], speed: float = 0.0,
+              count: Optional[int] = None, max_iterations: int = 40) -> CalibrationResult:
     """
     Fit parameters ``paths`` so the predicted frequencies match ``measured``.
 
@@ -580,7 +589,7 @@ def calibrate(document, measured, paths, bounds, speed=0.0, count=None, max_iter
                              rows, doc, int(evaluations), float(fit.cost))
 
 
-def write_document(document, path, header=''):
+def write_document(document: dict, path: Union[str, pathlib.Path], header: str = '') -> None:
     """Write a raw rig mapping as YAML (``header`` lines become comments)."""
     text = ''.join(f'# {line}\n' for line in header.splitlines())
     text += yaml.safe_dump(document, sort_keys=False, default_flow_style=None, width=99)

@@ -7,6 +7,7 @@ Errors a user can fix (the RotorModelError family) print one message and exit 2;
 anything else is a bug and keeps its traceback (``--debug`` always shows one).
 """
 import sys
+from typing import Optional, Sequence
 
 from rotor_model.cli import run
 from rotor_model.errors import RotorModelError
@@ -21,7 +22,7 @@ COMMANDS = (
 )
 
 
-def main(argv=None):
+def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the ``rotor-monitor`` CLI; return the process exit status."""
     return run('rotor-monitor', 'Live ROS 2 monitoring of a test rig against its rotordynamics '
                'model.', COMMANDS, argv, errors=(RotorModelError,))

@@ -1,5 +1,6 @@
 """``rotor-model calibrate CONFIG --measured FREQS.yaml --params P1,P2 [--bounds LO:HI]``."""
 import argparse
+from collections.abc import Sequence
 import io
 import pathlib
 
@@ -9,7 +10,7 @@ from rotor_model.errors import RotorModelError
 from rotor_model.units import RPM_PER_RAD_S
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``calibrate`` subcommand."""
     p = sub.add_parser('calibrate', help='fit uncertain stiffnesses to measured frequencies')
     p.add_argument('config', help='rig YAML file')
@@ -26,7 +27,8 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def parse_bounds(text, starts, paths):
+def parse_bounds(text: str, starts: Sequence[float],
+                 paths: Sequence[str]) -> list[tuple[float, float]]:
     """Absolute (low, high) per parameter from factor bounds LO:HI of each start value."""
     try:
         low, high = (float(v) for v in text.split(':'))

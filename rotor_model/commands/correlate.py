@@ -18,7 +18,7 @@ from rotor_model.units import RPM_PER_RAD_S
 import yaml
 
 
-def register(sub):
+def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``correlate`` subcommand."""
     p = sub.add_parser('correlate', help='measured vs computed FRFs: peaks, errors, FRAC')
     p.add_argument('config', help='rig YAML file')
@@ -49,7 +49,7 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def parse_band(text):
+def parse_band(text: str) -> tuple[float, float]:
     """``MIN:MAX`` in Hz -> (min, max)."""
     try:
         low, high = (float(v) for v in text.split(':'))
