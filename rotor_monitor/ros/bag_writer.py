@@ -12,6 +12,7 @@ bag play``) decode every message; the message definitions and each topic's
 offered QoS profile are stored in the bag.
 """
 from pathlib import Path
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from rosbags.interfaces import (
@@ -24,10 +25,15 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.typesys.store import Typestore
 from rotor_model.errors import RotorModelError
+from rotor_monitor.ingest.source_base import SourceItem
 from rotor_monitor.ingest.sources import CAN_FD_FRAME, CAN_FRAME, frame_typestore, JOINT_STATE
 from rotor_monitor.records import SpeedSample, VibrationBlock
 from rotor_monitor.ros import messages
+
+if TYPE_CHECKING:  # rclpy for the annotation only: simulate writes bags without ROS
+    from rclpy.qos import QoSProfile
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 # rosbag2 writes a zero duration as 0 s 0 ns: "the RMW default" (no deadline, lifespan).
@@ -38,7 +44,7 @@ FRAME_QOS = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability
                 False)
 
 
-def bag_qos(profile) -> Qos:
+def bag_qos(profile: 'QoSProfile') -> Qos:
     """Return an rclpy QoSProfile as the rosbags Qos stored in ``offered_qos_profiles``."""
     def duration(value):
         sec, nsec = divmod(int(value.nanoseconds), 1_000_000_000)
@@ -57,7 +63,7 @@ def _numpy_dtype(name):
                      'octet': np.uint8}.get(name, name))
 
 
-def to_rosbags(msg, msgtype: str, typestore):
+def to_rosbags(msg: Any, msgtype: str, typestore: Typestore) -> Any:
     """
     Return an rclpy message as the rosbags message of ``msgtype`` (same field values).
 
@@ -66,18 +72,18 @@ def to_rosbags(msg, msgtype: str, typestore):
     """
     _, fields = typestore.fielddefs[msgtype]
     values = {}
-    for name, (node, detail) in fields:
+    for name, desc in fields:
         value = getattr(msg, name)
-        if node == Nodetype.NAME:
-            values[name] = to_rosbags(value, detail, typestore)
-        elif node in (Nodetype.ARRAY, Nodetype.SEQUENCE):
-            (sub_node, sub_detail), _ = detail
-            if sub_node == Nodetype.NAME:
-                values[name] = [to_rosbags(v, sub_detail, typestore) for v in value]
-            elif sub_detail[0] == 'string':
+        if desc[0] is Nodetype.NAME:
+            values[name] = to_rosbags(value, desc[1], typestore)
+        elif desc[0] is Nodetype.ARRAY or desc[0] is Nodetype.SEQUENCE:
+            element, _ = desc[1]
+            if element[0] is Nodetype.NAME:
+                values[name] = [to_rosbags(v, element[1], typestore) for v in value]
+            elif element[1][0] == 'string':
                 values[name] = [str(v) for v in value]
             else:
-                values[name] = np.asarray(value, dtype=_numpy_dtype(sub_detail[0]))
+                values[name] = np.asarray(value, dtype=_numpy_dtype(element[1][0]))
         else:
             values[name] = value
     return typestore.types[msgtype](**values)
@@ -119,7 +125,7 @@ class BagRecorder:
         """Return an rclpy message as standard CDR bytes (rosbags' serializer)."""
         return self.typestore.serialize_cdr(to_rosbags(msg, msgtype, self.typestore), msgtype)
 
-    def write(self, item) -> None:
+    def write(self, item: SourceItem) -> None:
         """Write one record or python-can Message at its own time stamp."""
         if isinstance(item, SpeedSample):
             stamp_ns = item.stamp_ns
@@ -162,7 +168,7 @@ class BagRecorder:
         return (self._connection(topic, msgtype, FRAME_QOS),
                 self.typestore.serialize_cdr(frame, msgtype))
 
-    def close(self):
+    def close(self) -> None:
         """Finish the bag (index, metadata.yaml)."""
         self._writer.close()
 

@@ -12,6 +12,7 @@ optional Rerun dashboard is fed through a queue, so it never slows the
 callbacks.
 """
 import sys
+from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -212,14 +213,14 @@ class ComparatorNode(Node):
         message = 'waiting for model/* predictions' if c.prediction is None else 'running'
         return AlarmStatus('comparator', level, message, values)
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         """Flush the dashboard, then destroy the node."""
         if self.view is not None:
             self.view.close()
-        return super().destroy_node()
+        super().destroy_node()
 
 
-def main(args=None):
+def main(args: Optional[list[str]] = None) -> int:
     """Run comparator_node until shut down (``ros2 run rotor_monitor comparator_node``)."""
     return spin_node(ComparatorNode, args)
 

@@ -21,6 +21,7 @@ from typing import Callable, Union
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.node import Node
 from rclpy.qos import QoSPolicyKind, ReliabilityPolicy
 from rotor_monitor.records import AlarmStatus, ERROR, OK, WARN
 from rotor_monitor.ros.messages import encode_alarms, TOPIC_DIAGNOSTICS, TOPIC_TYPES
@@ -75,14 +76,14 @@ def rig_id_of(config_path: str) -> str:
     return Path(config_path).stem if config_path else ''
 
 
-def declare_rig_id(node) -> str:
+def declare_rig_id(node: Node) -> str:
     """Declare the read-only ``rig_id`` parameter on ``node``; return its value."""
     return str(node.declare_parameter('rig_id', '', ParameterDescriptor(
         description="Short rig id, the hardware_id on /diagnostics ('' = the rig config's "
                     'file stem where the node has one).', read_only=True)).value)
 
 
-def status_name(node, task: str) -> str:
+def status_name(node: Node, task: str) -> str:
     """Return the /diagnostics status name of ``task`` of ``node``: '<node FQN>: <task>'."""
     return f'{node.get_fully_qualified_name()}: {task}'
 

@@ -38,6 +38,7 @@ out-of-order, unknown ids, wrong DLC, error frames, bus-off, reconnects).
 import ast
 import threading
 import time
+from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
@@ -254,7 +255,7 @@ class IngestNode(LifecycleNode):
             self._last_clock_ns = time_ns
             self.clock_pub.publish(Clock(clock=ns_to_stamp(time_ns)))
 
-    def health(self):
+    def health(self) -> AlarmStatus:
         """Return the AlarmStatus of the node: state, counts, rates and the last fault."""
         if self.config_error:
             return AlarmStatus('ingest', ERROR, f'configuration error: {self.config_error}',
@@ -296,18 +297,18 @@ class IngestNode(LifecycleNode):
         self.diagnostics_pub.publish(encode_alarms(statuses, stamp_ns, self.rig_id))
 
     @property
-    def finished(self):
+    def finished(self) -> bool:
         """Return whether a replay is over and the node was asked to exit at its end."""
         return bool(self.params['shutdown_at_end']) and (
             bool(self.config_error) or self.pump is not None and self.pump.done)
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         """Stop the ingest thread, then destroy the node."""
         self._stop_pump()
-        return super().destroy_node()
+        super().destroy_node()
 
 
-def main(args=None):
+def main(args: Optional[list[str]] = None) -> int:
     """Run the ingest node until Ctrl-C (or the end of a replay with shutdown_at_end)."""
     stop = init_with_stop_event(args)
     node = IngestNode()

@@ -15,6 +15,7 @@ import math
 import os
 import sys
 import time
+from typing import Optional
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -230,7 +231,7 @@ def _file_version(path):
     return info.st_mtime_ns, info.st_size, info.st_ino
 
 
-def main(args=None):
+def main(args: Optional[list[str]] = None) -> int:
     """Run model_node until shut down (``ros2 run rotor_monitor model_node``)."""
     return spin_node(ModelNode, args)
 

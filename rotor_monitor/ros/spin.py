@@ -2,14 +2,16 @@
 import signal
 import sys
 import threading
+from typing import Callable, Optional
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 
-def spin_node(node_class, args=None):
+def spin_node(node_class: Callable[[], Node], args: Optional[list[str]] = None) -> int:
     """
     Run ``node_class()`` until Ctrl-C or shutdown; return the exit status.
 
@@ -36,7 +38,7 @@ def spin_node(node_class, args=None):
     return 0
 
 
-def init_with_stop_event(args=None):
+def init_with_stop_event(args: Optional[list[str]] = None) -> threading.Event:
     """
     Initialise rclpy with our own SIGINT/SIGTERM handling; return the stop Event.
 

@@ -45,6 +45,7 @@ import socket
 import subprocess
 import threading
 import time
+from typing import Union
 
 import numpy as np
 import rerun as rr
@@ -62,6 +63,9 @@ from rotor_monitor.records import (
     WARN,
 )
 from rotor_monitor.views.layout import blueprint, order_name
+
+# What the dashboard logs (:meth:`RerunView.submit`, :meth:`RerunView.log_now`).
+DashboardRecord = Union[SpeedSample, VibrationBlock, Prediction, ComparatorOutput, AlarmEvent]
 
 TEXT_LEVEL = {OK: rr.TextLogLevel.INFO, WARN: rr.TextLogLevel.WARN,
               ERROR: rr.TextLogLevel.ERROR, STALE: rr.TextLogLevel.DEBUG}
@@ -90,7 +94,7 @@ class RerunSinks:
     save_path: str = ''
 
     @property
-    def enabled(self):
+    def enabled(self) -> bool:
         """Return True when at least one sink is chosen."""
         return self.spawn or self.serve_grpc or bool(self.save_path)
 
@@ -212,12 +216,12 @@ class RerunView:
                 self._server.wait()
             self._server = None
 
-    def start(self):
+    def start(self) -> None:
         """Start the worker thread (when constructed with ``start=False``)."""
         if not self._worker.is_alive():
             self._worker.start()
 
-    def submit(self, record):
+    def submit(self, record: DashboardRecord) -> bool:
         """Queue a record for logging without blocking; False when an older one was dropped."""
         with self._cond:
             full = len(self._queue) == self._queue.maxlen
@@ -227,7 +231,7 @@ class RerunView:
             self._cond.notify()
         return not full
 
-    def close(self, timeout_s=10.0):
+    def close(self, timeout_s: float = 10.0) -> None:
         """Log what is queued, stop the worker and flush the sinks."""
         with self._cond:
             self._closing = True
@@ -250,7 +254,7 @@ class RerunView:
                 record = self._queue.popleft()
             self.log_now(record)
 
-    def log_now(self, record):
+    def log_now(self, record: DashboardRecord) -> None:
         """
         Log one record in the calling thread, bypassing the queue (offline replay).
 
@@ -307,7 +311,7 @@ class RerunView:
             rr.Points2D.columns(positions=values, radii=np.full(len(values), TRACK_RADIUS))
         self.rec.send_columns(entity, indexes=index, columns=columns)
 
-    def flush_columns(self):
+    def flush_columns(self) -> None:
         """Send every pending time-series row (offline; :meth:`close` calls it)."""
         for entity in list(self._pending):
             self._send_column(entity)
