@@ -57,4 +57,3 @@ def resample_to_angle(theta: np.ndarray, samples: np.ndarray, grid: np.ndarray) 
     integral = angle_integral(theta, samples)
     at_grid = integral_at(theta, samples, integral, grid)
     return np.diff(at_grid, axis=0) / np.diff(grid)[:, None]
-

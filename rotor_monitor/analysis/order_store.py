@@ -187,4 +187,3 @@ def displacement_amplitude(rpm: ArrayLike, order: float, acceleration: ArrayLike
     """
     omega = float(order) * np.asarray(rpm, dtype=np.float64) / RPM_PER_RAD_S
     return np.asarray(acceleration) / np.maximum(omega, 1e-12) ** 2
-

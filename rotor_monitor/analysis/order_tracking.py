@@ -76,7 +76,6 @@ class OrderTrackingConfig:
         return self.samples_per_rev / 4.0
 
 
-
 @dataclass
 class OrderPoint:
     """
@@ -409,5 +408,3 @@ class OrderTracker:
         gain = boxcar_gain(orders[keep], spr)[:, None]
         return OrderSpectrum(stamp, self._speed_of(bin_times), self._running(), orders[keep],
                              amplitude[0][keep] / gain)
-
-

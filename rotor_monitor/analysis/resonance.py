@@ -377,5 +377,3 @@ def _merge(order: float, peaks: list[_Peak], merge_pct: float) -> list[MeasuredR
             phase_change_deg=best.phase, passes=passes,
             channels=sorted({c.channel for c in group})))
     return out
-
-

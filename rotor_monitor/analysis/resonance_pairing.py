@@ -297,4 +297,3 @@ def prediction_covering(prediction: Prediction, rig: RigConfig,
     extended = compute_prediction(rig, (0.0, new_top), n_modes=count,
                                   n_speeds=int(math.ceil(new_top / step)) + 1)
     return as_received(extended)
-

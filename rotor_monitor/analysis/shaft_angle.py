@@ -152,4 +152,3 @@ class ShaftAngle:
     def omega_at(self, times_ns: np.ndarray) -> np.ndarray:
         """Return the shaft speed (rad/s) at ``times_ns``, linear between samples."""
         return np.interp(times_ns, self.t[:self.size], self.omega[:self.size])
-

@@ -19,7 +19,6 @@ if TYPE_CHECKING:
     from rotor_monitor.offline.series import Intervals
 
 
-
 def run_seconds(result: 'ReplayResult', stamp_ns: int | np.ndarray) -> float | np.ndarray:
     """Return a time (ns, scalar or array) as seconds from the first item of the replay."""
     first = result.coverage.first_ns or 0
