@@ -20,8 +20,6 @@ from rotor_monitor.analysis.prediction import modes_at
 from rotor_monitor.records import ModesAtSpeed
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# Typed here, outside test_types' OFFLINE_MONITOR list (they import rclpy when they run).
-LIVE_COMMANDS = ('simulate.py', 'demo.py', 'up.py', 'alarms.py')
 
 
 def test_modes_at_speed_uses_the_result_literals():
@@ -63,10 +61,3 @@ def test_mypy_refuses_a_misspelt_family(tmp_path):
     done = _mypy(str(snippet))
     errors = [line for line in done.stdout.splitlines() if ': error:' in line]
     assert len(errors) == 1 and ':3:' in errors[0] and 'laterall' in errors[0], done.stdout
-
-
-@pytest.mark.slow
-def test_live_commands_type_check():
-    """The simulate, demo, up and alarms commands are clean under mypy.ini."""
-    done = _mypy(*[f'rotor_monitor/commands/{name}' for name in LIVE_COMMANDS])
-    assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-2000:]

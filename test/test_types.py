@@ -18,12 +18,6 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ALLOWLIST = os.path.join(ROOT, 'test', 'untyped_public_functions.txt')
 PACKAGES = ('rotor_model', 'rotor_monitor')
-# mypy runs over rotor_model and these parts of rotor_monitor (the ROS nodes and live
-# commands are left to the rclpy-typed future).
-OFFLINE_MONITOR = (
-    'records.py', 'shipped.py', 'ingest', 'analysis', 'alarms', 'offline', 'campaign', 'views',
-    'sim', 'commands/replay.py',
-)
 
 
 def untyped_public_functions(root: str = ROOT) -> list[str]:
@@ -110,8 +104,8 @@ def test_allowlist_has_no_stale_entries():
 
 @pytest.mark.slow
 def test_mypy_passes():
-    """Mypy (mypy.ini, non-strict) finds no error in rotor_model and the offline modules."""
-    targets = ['rotor_model'] + [f'rotor_monitor/{m}' for m in OFFLINE_MONITOR]
+    """Mypy (mypy.ini, non-strict) finds no error in rotor_model and rotor_monitor (nodes too)."""
+    targets = list(PACKAGES)
     done = subprocess.run([sys.executable, '-m', 'mypy', '--config-file', 'mypy.ini', *targets],
                           cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stdout[-6000:] + done.stderr[-2000:]
