@@ -8,7 +8,12 @@ from rotor_model.results import CriticalSpeed
 from rotor_model.studies import load_measured
 from rotor_monitor.analysis.order_store import OrderTrackStore, SpeedBins
 from rotor_monitor.analysis.order_tracking import OrderTracker
-from rotor_monitor.analysis.resonance import half_power, identify, MeasuredResonance
+from rotor_monitor.analysis.resonance import (
+    half_power,
+    identify,
+    MeasuredResonance,
+    ResonanceConfig,
+)
 from rotor_monitor.analysis.resonance_pairing import calibration_document, compare
 from rotor_monitor.records import SpeedSample, VibrationBlock
 import yaml
@@ -24,12 +29,15 @@ def unbalance_displacement(rpm, order, critical_rpm, zeta, scale):
     return scale * r ** 2 / (1.0 - r ** 2 + 2j * zeta * r)
 
 
-def swept_store(resonances, low=1000.0, high=5000.0, duration=40.0, noise=0.02, seed=1):
+def swept_store(resonances, low=1000.0, high=5000.0, duration=40.0, noise=0.02, seed=1,
+                humps=()):
     """
     Run up then coast down through SDOF resonances; return the OrderTrackStore.
 
     ``resonances`` list of (order, critical_rpm, zeta, scale m); the signal
     is the quasi-steady acceleration -(order Omega)^2 X e^{j order theta}.
+    ``humps`` list of (order, centre_rpm, width_rpm, scale m): a displacement
+    bump of constant phase (forced response that is no resonance).
     """
     t = np.arange(int(duration * FS)) / FS
     half = 0.5 * duration
@@ -40,6 +48,9 @@ def swept_store(resonances, low=1000.0, high=5000.0, duration=40.0, noise=0.02, 
     x = np.random.default_rng(seed).normal(0.0, noise, t.size)
     for order, critical, zeta, scale in resonances:
         disp = unbalance_displacement(rpm, order, critical, zeta, scale)
+        x += np.real(-(order * omega) ** 2 * disp * np.exp(1j * order * theta))
+    for order, centre, width, scale in humps:
+        disp = scale * np.exp(-0.5 * ((rpm - centre) / width) ** 2)
         x += np.real(-(order * omega) ** 2 * disp * np.exp(1j * order * theta))
     tracker = OrderTracker([0.5, 1.0, 1.5, 2.0])
     store = OrderTrackStore(tracker.orders, ('acc',), SpeedBins(100.0, 10000.0, 0.25))
@@ -204,3 +215,13 @@ def test_resonance_at_another_orders_paired_speed_is_its_leakage():
     assert unpaired == [meas[2]]
     assert meas[1].unmatched_reason.startswith('leakage of the 4x resonance at 1349 rpm')
     assert 'tolerance' in meas[2].unmatched_reason
+
+
+def test_a_hump_whose_phase_does_not_turn_is_not_a_resonance():
+    """A 2X bump of constant phase is dropped (tach phase); the 1X SDOF resonance is kept."""
+    store = swept_store([(1.0, 2000.0, 0.03, 2e-4)], humps=[(2.0, 3000.0, 60.0, 2e-4)])
+    without_check = identify(store, ResonanceConfig(min_phase_change_deg=0.0))
+    assert any(r.order == 2.0 and abs(r.rpm - 3000.0) < 60.0 for r in without_check)
+    found = identify(store)
+    assert [(r.order, round(r.rpm, -2)) for r in found] == [(1.0, 2000.0)]
+    assert found[0].phase_change_deg > 60.0

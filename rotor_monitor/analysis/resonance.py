@@ -293,12 +293,12 @@ def identify(store: OrderTrackStore, config: ResonanceConfig = ResonanceConfig()
                 for hp in track_peaks(rpm, disp, config, vector):
                     phase = _phase_change(rpm, vector, hp) \
                         if store.phase_references == {'tach'} else math.nan
-                    if phase < config.min_phase_change_deg:   # False for NaN: no tach
-                        continue
                     acceleration = float(np.interp(hp.rpm, rpm, amplitude))
                     candidates.append(_Peak(order, direction, channel, hp, hp.amplitude / floor,
                                             phase, acceleration))
-    kept = [c for c in candidates if not _is_leakage(c, candidates, config)]
+    # A hump still masks its own leakage into other orders, so the phase test comes after.
+    kept = [c for c in candidates if not _is_leakage(c, candidates, config)
+            and not c.phase < config.min_phase_change_deg]   # NaN (no tach): kept
     found = []
     for order in orders:
         found.extend(_merge(order, [c for c in kept if c.order == order], config.merge_pct))
