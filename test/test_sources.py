@@ -12,6 +12,7 @@ from rotor_monitor.ingest.sources import (
     BusSource,
     LogSource,
     open_source,
+    ReplaySource,
     Source,
     SourceError,
 )
@@ -179,6 +180,40 @@ class FlakyBus(Source):
             return None
         self.fail_after -= 1
         return self.frames.pop(0)
+
+
+class UnreadableRecording(ReplaySource):
+    """A recording whose read fails with an OSError after ``good`` frames (a disk error)."""
+
+    def __init__(self, frames, good):
+        self.frames, self.good = frames, good
+        super().__init__('cell3.blf', rate=0.0)
+
+    def _records(self):
+        for i, frame in enumerate(self.frames):
+            if i == self.good:
+                raise OSError(5, 'Input/output error')
+            yield int(frame.timestamp * 1e9), frame
+
+
+def test_a_recording_that_fails_to_read_stops_the_replay_and_is_never_reopened():
+    """An OSError while reading a recording ends the replay with one line; no reconnect loop."""
+    codec, msgs = traffic(40)
+    opened = []
+
+    def reopen():
+        opened.append(UnreadableRecording(msgs, 30))
+        return opened[-1]
+
+    pump = IngestPump(reopen, BlockAssembler(codec, block_size=64), lambda r: None,
+                      lambda r: None, backoff=Backoff(first_s=0.0, max_s=0.0))
+    steps = 0
+    while pump.step(timeout=0.0, batch=8):
+        steps += 1
+        assert steps < 100, 'the replay kept going after its recording failed'
+    assert pump.state == FAILED and len(opened) == 1
+    assert pump.error == 'replay stopped: cell3.blf: [Errno 5] Input/output error'
+    assert pump.counters.bus_errors == 0 and pump.counters.reconnects == 0
 
 
 def test_pump_reconnects_with_back_off_and_counts_the_bus_error():

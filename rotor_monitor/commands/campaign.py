@@ -7,21 +7,11 @@
     rotor-monitor campaign report [--catalog PATH|URL] [--rig NAME] --out DIR
         [--drift-tolerance 1%]
 
-``replay``: each bag (or CAN log) is one task, run in one of N local worker
-processes (default) or on a Dask distributed cluster (``--scheduler
-tcp://host:8786``, :class:`distributed.Client`). A task replays its bag
-(:func:`rotor_monitor.offline.replay.replay`, order tracking in the worker's own
-process), writes its report folder ``OUT/<bag>-<hash>/`` (built in
-``<folder>.partial`` and renamed when complete) and its run in the catalog
-(:meth:`rotor_monitor.campaign.catalog.Catalog.write_run`, one transaction). A bag
-that fails is recorded as failed with its error and the others go on; a
-bag already in the catalog with the same config is skipped unless
-``--force``. Progress (bags done / failed / skipped, hours of data, real
-time factor, bags per minute) goes to stderr. Exit status 0, or 1 when a
-bag failed.
-
-The work is done by :mod:`rotor_monitor.campaign.runner`; ``report`` writes the trend
-page of :mod:`rotor_monitor.campaign.trends`.
+``replay`` replays each bag (or CAN log) into the catalog, in N local worker
+processes or on a Dask cluster (``--scheduler tcp://host:8786``); exit status
+0, or 1 when a bag failed. How the tasks run, are recorded and skipped:
+:mod:`rotor_monitor.campaign.runner`. ``report`` writes the trend page of
+:mod:`rotor_monitor.campaign.trends`.
 """
 import os
 from typing import Any
