@@ -70,6 +70,7 @@ def test_a_rig_is_solved_once_per_content(monkeypatch):
     monkeypatch.setattr(replay_module, 'compute_prediction', fake_solve)
     monkeypatch.setattr(replay_module, 'as_received', lambda prediction: prediction)
     monkeypatch.setattr(replay_module, '_PREDICTIONS', {})
+    monkeypatch.setenv('ROTOR_MONITOR_CACHE_DIR', 'off')  # this process's memory only
     rig = load_config(os.path.join(ROOT, 'config', 'example_rig.yaml'))
     first = replay_module.prediction_for(rig, 16)
     assert replay_module.prediction_for(load_config(os.path.join(

@@ -271,12 +271,11 @@ def prediction_covering(prediction: Prediction, rig: RigConfig,
     grid's, with no coarser a speed step and as many modes as reach 10 %
     above the highest order's frequency at the run's top speed; otherwise
     ``prediction`` itself is returned. The
-    new one passes the model/* message codecs like the live one.
+    new one passes the model/* message codecs like the live one, and is kept
+    in the on-disk prediction cache
+    (:func:`~rotor_monitor.analysis.prediction_cache.cached_prediction`).
     """
-    from rotor_model.assembly import build_model
-    from rotor_model.modal import modes
-    from rotor_model.units import RPM_PER_RAD_S
-    from rotor_monitor.analysis.prediction import as_received, compute_prediction
+    from rotor_monitor.analysis.prediction_cache import cached_prediction, rig_sha256
     camp = prediction.campbell
     grid = np.asarray(camp.speeds_rpm, dtype=float)
     top, high = float(np.max(grid)), float(speed_range_rpm[1])
@@ -284,15 +283,30 @@ def prediction_covering(prediction: Prediction, rig: RigConfig,
     tracked_hz = max((float(np.min(m.frequency_hz)) for m in camp.modes), default=0.0)
     if not high > top and tracked_hz >= need_hz:
         return prediction
+    # Everything _covering_solve reads: the cache's question.
+    parts = {'kind': 'covering', 'rig_sha256': rig_sha256(rig), 'n_modes': int(n_modes),
+             'run_top_rpm': high, 'grid_rpm': grid.tolist(),
+             'orders': [float(o) for o in camp.orders], 'tracked_modes': len(camp.modes)}
+    return cached_prediction(parts, lambda: _covering_solve(
+        rig, grid, high, need_hz, max(int(n_modes), len(camp.modes)), int(n_modes)))[0]
+
+
+def _covering_solve(rig: RigConfig, grid: np.ndarray, high: float, need_hz: float,
+                    count: int, n_modes: int) -> Prediction:
+    """Solve the covering Prediction of :func:`prediction_covering` (``count`` modes first)."""
+    from rotor_model.assembly import build_model
+    from rotor_model.modal import modes
+    from rotor_model.units import RPM_PER_RAD_S
+    from rotor_monitor.analysis.prediction import as_received, compute_prediction
+    top = float(np.max(grid))
     new_top = 1.1 * max(high, top)
     model = build_model(rig)
-    count = max(int(n_modes), len(camp.modes))
     while True:
         found = modes(model, speed=high / RPM_PER_RAD_S, count=min(count, model.ndof))
         if found[-1].frequency_hz >= need_hz or count >= model.ndof:
             break
         count *= 2
-    count = max(int(n_modes), 1 + sum(m.frequency_hz < need_hz for m in found))
+    count = max(n_modes, 1 + sum(m.frequency_hz < need_hz for m in found))
     step = top / max(grid.size - 1, 1)
     extended = compute_prediction(rig, (0.0, new_top), n_modes=count,
                                   n_speeds=int(math.ceil(new_top / step)) + 1)

@@ -40,7 +40,6 @@ is logged to ``logging.getLogger('rotor_monitor.offline...')``; the
 """
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-import hashlib
 import logging
 import math
 import os
@@ -57,6 +56,7 @@ from rotor_model.config import load_config, RigConfig
 from rotor_model.errors import RotorModelError
 from rotor_model.units import NS
 from rotor_monitor.analysis.prediction import as_received, compute_prediction
+from rotor_monitor.analysis.prediction_cache import cached_prediction, rig_sha256
 from rotor_monitor.analysis.resonance_pairing import prediction_covering
 from rotor_monitor.ingest.can_codec import RigCodec
 from rotor_monitor.ingest.pump import FAILED, IngestPump, probe_recording
@@ -102,17 +102,33 @@ def prediction_for(rig: RigConfig, n_modes: int) -> Prediction:
     """
     Return the Prediction of ``rig`` (``n_modes`` modes) as the comparator node receives it.
 
-    Solved once per rig content in a process (a campaign worker replays many
-    bags of one rig; the solve costs seconds): kept by the sha256 of the
-    config's JSON, so any change to the rig is a new solve. At most
-    PREDICTIONS_KEPT are kept, the oldest dropped first.
+    See :func:`kept_prediction`, which also says where it came from.
     """
-    key = (hashlib.sha256(rig.model_dump_json().encode()).hexdigest(), int(n_modes))
-    if key not in _PREDICTIONS:
-        while len(_PREDICTIONS) >= PREDICTIONS_KEPT:
-            _PREDICTIONS.pop(next(iter(_PREDICTIONS)))
-        _PREDICTIONS[key] = as_received(compute_prediction(rig, n_modes=n_modes))
-    return _PREDICTIONS[key]
+    return kept_prediction(rig, n_modes)[0]
+
+
+def kept_prediction(rig: RigConfig, n_modes: int) -> tuple[Prediction, dict[str, Any]]:
+    """
+    Return (the Prediction of ``rig`` with ``n_modes`` modes, received; where it came from).
+
+    Solved once per rig content on a machine (a test cell replays many bags
+    of one rig in fresh processes; the solve costs seconds): kept in this
+    process by the sha256 of the config's JSON (at most PREDICTIONS_KEPT,
+    the oldest dropped first), and on disk by
+    :func:`~rotor_monitor.analysis.prediction_cache.cached_prediction`, so
+    any change to the rig or to the model code is a new solve. The origin is
+    ``{'source': 'memory' | 'cache' | 'solved', 'cpu_s': ...}``.
+    """
+    key = (rig_sha256(rig), int(n_modes))
+    if key in _PREDICTIONS:
+        return _PREDICTIONS[key], {'source': 'memory', 'cpu_s': 0.0}
+    prediction, origin = cached_prediction(
+        {'kind': 'replay', 'rig_sha256': key[0], 'n_modes': key[1]},
+        lambda: as_received(compute_prediction(rig, n_modes=n_modes)))
+    while len(_PREDICTIONS) >= PREDICTIONS_KEPT:
+        _PREDICTIONS.pop(next(iter(_PREDICTIONS)))
+    _PREDICTIONS[key] = prediction
+    return prediction, origin
 
 
 def _gate(settings: ReplaySettings, max_rpm: float) -> InputGate:
@@ -161,7 +177,7 @@ def replay(bag: str | Path, rig_config: str | Path | dict | RigConfig,
     # A recording with nothing usable fails in one line before the prediction is computed.
     probe_recording(recording_pump(RecordingOpener(bag, settings), codec,
                                    _gate(settings, math.inf), None, None))
-    prediction = prediction_for(rig, settings.n_modes)
+    prediction, prediction_origin = kept_prediction(rig, settings.n_modes)
     provenance = _provenance(bag, rig_config, rig, dbc)
     orders = OrderReplay(prediction, settings)
     order_error = ''
@@ -203,6 +219,7 @@ def replay(bag: str | Path, rig_config: str | Path | dict | RigConfig,
         if alarms is not None:
             alarms.close()
     counters = _counters(pump, opener, part, alarms, gate, worker is not None, order_error)
+    counters['prediction'] = prediction_origin
     # The report compares with criticals at every speed the run reached, above the grid too.
     covering = prediction_covering(prediction, rig, part.speed_range_rpm, settings.n_modes)
     return alarms.result(prediction=covering, orders=part, provenance=provenance,
