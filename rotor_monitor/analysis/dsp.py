@@ -185,10 +185,14 @@ def order_phasors(orders: np.ndarray, theta: np.ndarray) -> np.ndarray:
     out = np.empty((orders.size, theta.size), np.complex128)
     base = np.exp(0.5j * theta)
     power = base
+    rows = halves.astype(np.intp).tolist()
     for k in range(1, top + 1):
         if k > 1:
             power = power * base
-        out[halves == k] = power
+        # Row by row: a boolean-mask assignment of one row costs ten times a row copy.
+        for i, half in enumerate(rows):
+            if half == k:
+                out[i] = power
     return out
 
 

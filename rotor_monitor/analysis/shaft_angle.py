@@ -118,18 +118,68 @@ class ShaftAngle:
         times_ns = np.asarray(times_ns)
         if self.size < 2:
             return a[0] + w[0] * (times_ns - t[0]) / NS
+        if times_ns.ndim == 1 and times_ns.size > 1 and \
+                bool(np.all(times_ns[1:] >= times_ns[:-1])):
+            return self._angle_sorted(times_ns)
         k = np.clip(self._interval(times_ns) - 1, 0, self.size - 2)
-        h = (t[k + 1] - t[k]) / NS
-        s = np.clip((times_ns - t[k]) / NS / h, 0.0, 1.0)
-        a0, a1, hw0, hw1 = a[k], a[k + 1], h * w[k], h * w[k + 1]
-        # Hermite basis collected in powers of s (Horner form).
-        theta = a0 + s * (hw0 + s * (3.0 * (a1 - a0) - 2.0 * hw0 - hw1 +
-                                     s * (2.0 * (a0 - a1) + hw0 + hw1)))
+        first, last = int(k.min()), int(k.max())
+        h, a0, hw0, c2, c3 = self._cubic(first, last)[:, k - first]
+        theta = _horner(np.clip((times_ns - t[k]) / NS / h, 0.0, 1.0), a0, hw0, c2, c3)
         if np.any(times_ns > t[-1]) or np.any(times_ns < t[0]):
             # Beyond the record: constant speed from the nearest end.
             theta = theta + np.where(times_ns > t[-1], w[-1] * (times_ns - t[-1]) / NS, 0.0) + \
                 np.where(times_ns < t[0], w[0] * (times_ns - t[0]) / NS, 0.0)
         return theta
+
+    def _angle_sorted(self, times_ns: np.ndarray) -> np.ndarray:
+        """
+        Return :meth:`angle_at` of non-decreasing ``times_ns`` (n,), n >= 2, the same numbers.
+
+        A segment of a vibration block spans a few dozen speed samples: the
+        interval of each time comes from where the few sample times fall
+        among the times (not one search per time), and each interval's
+        coefficients are repeated over its run of times.
+        """
+        t, w = self.t[:self.size], self.omega[:self.size]
+        first, last = np.clip(np.searchsorted(t, times_ns[[0, -1]], side='right') - 1,
+                              0, self.size - 2).tolist()
+        # Runs of times per interval: interval j > first begins at the first time >= t[j]
+        # (searchsorted(t, time, 'right') turned round).
+        bounds = np.empty(last - first + 2, np.intp)
+        bounds[0], bounds[-1] = 0, times_ns.size
+        bounds[1:-1] = np.searchsorted(times_ns, t[first + 1:last + 1], side='left')
+        counts = bounds[1:] - bounds[:-1]
+        h, a0, hw0, c2, c3 = np.repeat(self._cubic(first, last), counts, axis=1)
+        s = (times_ns - np.repeat(t[first:last + 1], counts)) / NS
+        s /= h
+        theta = _horner(np.minimum(np.maximum(s, 0.0, out=s), 1.0, out=s), a0, hw0, c2, c3)
+        # Beyond the record (a prefix and a suffix of sorted times): constant end speed.
+        after = int(np.searchsorted(times_ns, t[-1], side='right'))
+        if after < times_ns.size:
+            theta[after:] += w[-1] * (times_ns[after:] - t[-1]) / NS
+        before = int(np.searchsorted(times_ns, t[0], side='left'))
+        if before:
+            theta[:before] += w[0] * (times_ns[:before] - t[0]) / NS
+        return theta
+
+    def _cubic(self, first: int, last: int) -> np.ndarray:
+        """
+        Return rows (h, a0, h w0, c2, c3) (5, m) of the Hermite intervals ``first``..``last``.
+
+        On interval k (samples k and k + 1, h = t[k + 1] - t[k] in s) the
+        angle is a0 + s (h w0 + s (c2 + s c3)), s = (t - t[k]) / h in [0, 1].
+        """
+        t, w, a = self.t[:self.size], self.omega[:self.size], self.angle[:self.size]
+        out = np.empty((5, last - first + 1))
+        h, a0, hw0, c2, c3 = out
+        a1 = a[first + 1:last + 2]
+        np.divide(t[first + 1:last + 2] - t[first:last + 1], NS, out=h)
+        a0[:] = a[first:last + 1]
+        np.multiply(h, w[first:last + 1], out=hw0)
+        hw1 = h * w[first + 1:last + 2]
+        c2[:] = 3.0 * (a1 - a0) - 2.0 * hw0 - hw1
+        c3[:] = 2.0 * (a0 - a1) + hw0 + hw1
+        return out
 
     def _interval(self, times_ns: np.ndarray) -> np.ndarray:
         """
@@ -152,3 +202,15 @@ class ShaftAngle:
     def omega_at(self, times_ns: np.ndarray) -> np.ndarray:
         """Return the shaft speed (rad/s) at ``times_ns``, linear between samples."""
         return np.interp(times_ns, self.t[:self.size], self.omega[:self.size])
+
+
+def _horner(s: np.ndarray, c0: np.ndarray, c1: np.ndarray, c2: np.ndarray,
+            c3: np.ndarray) -> np.ndarray:
+    """Return c0 + s (c1 + s (c2 + s c3)), elementwise (the Hermite cubic in powers of s)."""
+    out = s * c3
+    out += c2
+    out *= s
+    out += c1
+    out *= s
+    out += c0
+    return out
