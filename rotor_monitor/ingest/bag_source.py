@@ -14,7 +14,7 @@ from collections.abc import Generator
 import os
 from pathlib import Path
 import sqlite3
-from typing import Any
+from typing import Any, NamedTuple
 
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
@@ -34,6 +34,7 @@ from rotor_monitor.ingest.bag_types import (
     VIBRATION_TYPES,
 )
 from rotor_monitor.ingest.can_sources import FrameTally
+from rotor_monitor.ingest.fast_cdr import fast_decoder, FastDecoder
 from rotor_monitor.ingest.source_base import MAX_LISTED, ReplaySource, SourceError, SourceItem
 from rotor_monitor.ros.encoding import decode_speed, decode_vibration
 from rotor_monitor.ros.messages import MessageFormatError, TOPIC_SPEED, TOPIC_VIBRATION
@@ -53,6 +54,15 @@ def _sqlite_truncation(path: Path) -> str:
     if size < expected:
         return f' (truncated at byte offset {size}; the header says {expected} bytes)'
     return ''
+
+
+class _Wanted(NamedTuple):
+    """A topic the replay reads: its type, the typestore that knows it, its fast decoder."""
+
+    topic: str
+    msgtype: str
+    typestore: Typestore
+    fast: FastDecoder | None
 
 
 def _listing(topics: dict[str, dict]) -> str:
@@ -141,6 +151,12 @@ class BagSource(ReplaySource):
         info = self.ignored.setdefault(topic, {'type': msgtype, 'messages': 0})
         info['messages'] = (info['messages'] or 0) + 1
 
+    def _channel(self, topic: str, msgtype: str, definition: str, encoding: str,
+                 default: Typestore) -> _Wanted:
+        """Return how to read ``topic``: the typestore of its stored definition, else ROS 2's."""
+        store = self._typestore(topic, msgtype, definition, encoding, default)
+        return _Wanted(topic, msgtype, store, fast_decoder(store, msgtype))
+
     def _typestore(self, topic: str, msgtype: str, definition: str, encoding: str,
                    default: Typestore) -> Typestore:
         """Return a typestore that knows ``msgtype``: the stored definition, else ROS 2's."""
@@ -176,7 +192,7 @@ class BagSource(ReplaySource):
             for c in connections:
                 if (c.topic, c.msgtype) in wanted:
                     stored = c.msgdef.format != MessageDefinitionFormat.NONE
-                    stores[c.id] = self._typestore(
+                    stores[c.id] = self._channel(
                         c.topic, c.msgtype, c.msgdef.data if stored else '',
                         'ros2idl' if c.msgdef.format == MessageDefinitionFormat.IDL
                         else 'ros2msg', default)
@@ -194,8 +210,7 @@ class BagSource(ReplaySource):
                     return
                 except Exception as err:  # noqa: B902 - storage plugins fail their own ways
                     raise self._damaged('in a message record', err) from None
-                item = self._item(connection.topic, connection.msgtype, time_ns, raw,
-                                  stores[connection.id])
+                item = self._item(stores[connection.id], time_ns, raw)
                 if item is not None:
                     yield item
         finally:
@@ -212,36 +227,44 @@ class BagSource(ReplaySource):
         return SourceError(f'bag {self.path}: damaged {where} after {self._count} messages'
                            f'{last}: {what}')
 
-    def _item(self, topic: str, msgtype: str, time_ns: int, raw: bytes,
-              typestore: Typestore) -> tuple[int, SourceItem] | None:
+    def _item(self, channel: _Wanted, time_ns: int,
+              raw: bytes) -> tuple[int, SourceItem] | None:
         """Deserialise and convert one wanted message; None (counted) if it is not usable."""
         self._count += 1
         self._last_ns = time_ns
+        topic, msgtype = channel.topic, channel.msgtype
         self.read[topic] = self.read.get(topic, 0) + 1
-        where = f'{topic} message {self.read[topic]} (t={time_ns * 1e-9:.6f} s)'
         try:
-            msg = deserialize(typestore, raw, msgtype)
-        except SerdeError as err:
-            self._fault('undecodable_message', f'{where}: {str(err)[:200]}')
-            return None
-        try:
-            if msgtype in FRAME_TYPES:
-                frame = frame_message(msg, msgtype, time_ns)
-                self.tally.add(frame)
-                return time_ns, frame
-            record = decode_speed(msg, topic) if msgtype == JOINT_STATE \
-                else decode_vibration(msg, topic)
+            # The direct decoder when it vouches for the bytes; rosbags for the rest.
+            record = channel.fast(raw, topic) if channel.fast is not None else None
+            if record is None:
+                try:
+                    msg = deserialize(channel.typestore, raw, msgtype)
+                except SerdeError as err:
+                    self._fault('undecodable_message', f'{self._where(topic, time_ns)}: '
+                                                       f'{str(err)[:200]}')
+                    return None
+                if msgtype in FRAME_TYPES:
+                    frame = frame_message(msg, msgtype, time_ns)
+                    self.tally.add(frame)
+                    return time_ns, frame
+                record = decode_speed(msg, topic) if msgtype == JOINT_STATE \
+                    else decode_vibration(msg, topic)
         except (MessageFormatError, AttributeError, TypeError, ValueError, OverflowError) as err:
-            self._fault('rejected_message', f'{where}: {str(err)[:200]}')
+            self._fault('rejected_message', f'{self._where(topic, time_ns)}: {str(err)[:200]}')
             return None
         previous = self._last_stamp.get(topic)
         if previous is not None and record.stamp_ns <= previous:
             kind = 'duplicate_message' if record.stamp_ns == previous else 'time_backwards'
-            self._fault(kind, f'{where}: stamp {record.stamp_ns * 1e-9:.6f} s after '
-                              f'{previous * 1e-9:.6f} s')
+            self._fault(kind, f'{self._where(topic, time_ns)}: stamp '
+                              f'{record.stamp_ns * 1e-9:.6f} s after {previous * 1e-9:.6f} s')
             return None
         self._last_stamp[topic] = record.stamp_ns
         return time_ns, record
+
+    def _where(self, topic: str, time_ns: int) -> str:
+        """Name the message of ``topic`` just read, for a fault's text."""
+        return f'{topic} message {self.read[topic]} (t={time_ns * 1e-9:.6f} s)'
 
     def report(self) -> dict:
         """Return topics read, ignored, frames and skipped messages (JSON-able)."""
@@ -311,16 +334,16 @@ class BagSource(ReplaySource):
                     schema = schemas.get(record.schema_id)
                     msgtype = schema.name if schema is not None else '?'
                     if schema is not None and self._wanted(record.topic, msgtype):
-                        channels[record.id] = (record.topic, msgtype, self._typestore(
+                        channels[record.id] = self._channel(
                             record.topic, msgtype, schema.data.decode(errors='replace'),
-                            schema.encoding, default))
+                            schema.encoding, default)
                     else:
                         ignored[record.id] = (record.topic, msgtype)
                         self.ignored.setdefault(record.topic, {'type': msgtype, 'messages': 0})
                 elif isinstance(record, Message):
                     if record.channel_id in channels:
-                        item = self._item(*channels[record.channel_id][:2], record.log_time,
-                                          record.data, channels[record.channel_id][2])
+                        item = self._item(channels[record.channel_id], record.log_time,
+                                          record.data)
                         if item is not None:
                             yield item
                     elif record.channel_id in ignored:
@@ -349,8 +372,7 @@ class BagSource(ReplaySource):
             for tid, (topic, msgtype) in topics.items():
                 if self._wanted(topic, msgtype):
                     definition, encoding = definitions.get(msgtype, ('', 'ros2msg'))
-                    wanted[tid] = (topic, msgtype, self._typestore(
-                        topic, msgtype, definition, encoding, default))
+                    wanted[tid] = self._channel(topic, msgtype, definition, encoding, default)
                 else:
                     self.ignored.setdefault(topic, {'type': msgtype, 'messages': 0})
         except sqlite3.Error as err:
@@ -362,7 +384,7 @@ class BagSource(ReplaySource):
             rows = db.execute('SELECT id, topic_id, timestamp, data FROM messages ORDER BY id')
             for row, topic_id, time_ns, data in rows:
                 if topic_id in wanted:
-                    item = self._item(*wanted[topic_id][:2], time_ns, data, wanted[topic_id][2])
+                    item = self._item(wanted[topic_id], time_ns, data)
                     if item is not None:
                         yield item
                 elif topic_id in topics:

@@ -39,8 +39,8 @@ from rotor_monitor.ros.messages import (
 
 __all__ = [
     'RosMessage', 'stamp_to_ns', 'ns_to_stamp', 'encode_vibration', 'encode_vibration_typed',
-    'decode_vibration', 'encode_speed', 'decode_speed', 'encode_alarms', 'decode_alarms',
-    'encode_overall', 'decode_overall',
+    'decode_vibration', 'typed_block', 'cloud_block', 'encode_speed', 'decode_speed',
+    'speed_sample', 'encode_alarms', 'decode_alarms', 'encode_overall', 'decode_overall',
 ]
 
 # A ROS message object: an rclpy class instance, or rosbags' deserialised dataclass.
@@ -234,8 +234,12 @@ def decode_vibration(msg: RosMessage, topic: str = TOPIC_VIBRATION) -> Vibration
     naming ``topic`` and the field.
     """
     if hasattr(msg, 'sample_rate_hz'):
-        return _decode_vibration_typed(msg, topic)
-    return _decode_vibration_cloud(msg, topic)
+        return typed_block(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                           msg.sample_rate_hz, msg.channels, msg.units, msg.n_samples,
+                           msg.samples, topic)
+    return cloud_block(stamp_to_ns(msg.header.stamp), msg.header.frame_id, msg.fields,
+                       msg.height, msg.width, msg.point_step, msg.data, msg.is_bigendian,
+                       topic)
 
 
 def _unit_factor(unit: str, topic: str, i: int, channel: str) -> float:
@@ -248,55 +252,72 @@ def _unit_factor(unit: str, topic: str, i: int, channel: str) -> float:
             f'{tuple(ACCELERATION_UNITS)}') from None
 
 
-def _decode_vibration_typed(msg: RosMessage, topic: str) -> VibrationBlock:
-    """Return the VibrationBlock record of a rotor_monitor_msgs/VibrationBlock."""
-    rate = float(msg.sample_rate_hz)
+def typed_block(stamp_ns: int, frame_id: str, sample_rate_hz: float, channels: Iterable[str],
+                units: Iterable[str], n_samples: int, samples: Any,
+                topic: str = TOPIC_VIBRATION) -> VibrationBlock:
+    """
+    Return the VibrationBlock record of the fields of a rotor_monitor_msgs/VibrationBlock.
+
+    ``stamp_ns`` header stamp (ns); ``samples`` the flat float32 sequence
+    (n_samples * n_channels,) in ``units`` (viewed, not copied, when all are
+    m/s^2). Raises MessageFormatError naming ``topic`` and the field.
+    """
+    rate = float(sample_rate_hz)
     if not 0 < rate <= MAX_SAMPLE_RATE_HZ:
         raise MessageFormatError(
             f'{topic}: sample_rate_hz={rate!r}, allowed (0, {MAX_SAMPLE_RATE_HZ:g}] Hz')
-    channels = tuple(str(c) for c in msg.channels)
-    n_channels = len(channels)
+    names = tuple(str(c) for c in channels)
+    n_channels = len(names)
     if not n_channels:
         raise MessageFormatError(f'{topic}: channels is empty, need one name per channel')
-    if len(set(channels)) != n_channels:
-        raise MessageFormatError(f'{topic}: channels {channels} repeat a channel; each '
+    if len(set(names)) != n_channels:
+        raise MessageFormatError(f'{topic}: channels {names} repeat a channel; each '
                                  'channel needs its own name')
-    units = list(msg.units)
+    units = list(units)
     if len(units) != n_channels:
         raise MessageFormatError(
-            f'{topic}: units has {len(units)} entries for {n_channels} channels {channels}')
-    n_samples = int(msg.n_samples)
+            f'{topic}: units has {len(units)} entries for {n_channels} channels {names}')
+    n_samples = int(n_samples)
     if n_samples == 0:
         raise MessageFormatError(f'{topic}: n_samples=0, a block needs at least one sample')
-    samples = np.asarray(msg.samples, dtype=np.float32)
-    if samples.size != n_samples * n_channels:
+    values = np.asarray(samples, dtype=np.float32)
+    if values.size != n_samples * n_channels:
         raise MessageFormatError(
-            f'{topic}: samples has {samples.size} values, n_samples*channels is '
+            f'{topic}: samples has {values.size} values, n_samples*channels is '
             f'{n_samples * n_channels}')
-    samples = samples.reshape(n_samples, n_channels)
+    values = values.reshape(n_samples, n_channels)
     factors = np.array([_unit_factor(u, topic, i, c)
-                        for i, (u, c) in enumerate(zip(units, channels))], np.float32)
+                        for i, (u, c) in enumerate(zip(units, names))], np.float32)
     if np.any(factors != 1.0):
-        samples = samples * factors
-    return VibrationBlock(stamp_ns=stamp_to_ns(msg.header.stamp), sample_rate_hz=rate,
-                          channels=channels, samples=samples,
-                          frame_id=str(msg.header.frame_id))
+        values = values * factors
+    return VibrationBlock(stamp_ns=stamp_ns, sample_rate_hz=rate, channels=names,
+                          samples=values, frame_id=str(frame_id))
 
 
-def _decode_vibration_cloud(msg: RosMessage, topic: str) -> VibrationBlock:
-    """Return the VibrationBlock record of a legacy PointCloud2 sample block."""
-    frame_id, meta = split_meta(str(msg.header.frame_id))
+def cloud_block(stamp_ns: int, frame_id: str, fields: Iterable[Any], height: int, width: int,
+                point_step: int, data: Any, is_bigendian: bool,
+                topic: str = TOPIC_VIBRATION) -> VibrationBlock:
+    """
+    Return the VibrationBlock record of the fields of a legacy PointCloud2 sample block.
+
+    ``stamp_ns`` header stamp (ns); ``frame_id`` the header's, with
+    ``;sample_rate_hz=<Hz>``; ``fields`` PointField-like objects (``name``,
+    ``offset``, ``datatype``, ``count``); ``data`` the point bytes (buffer,
+    viewed, not copied, when little-endian). Raises MessageFormatError naming
+    ``topic`` and the field.
+    """
+    frame, meta = split_meta(str(frame_id))
     try:
         sample_rate_hz = float(meta[SAMPLE_RATE_KEY])
     except (KeyError, ValueError):
         raise MessageFormatError(
-            f'{topic}: header.frame_id={msg.header.frame_id!r} lacks '
+            f'{topic}: header.frame_id={frame_id!r} lacks '
             f"';{SAMPLE_RATE_KEY}=<Hz>'") from None
     if not 0 < sample_rate_hz <= MAX_SAMPLE_RATE_HZ:
         raise MessageFormatError(
             f'{topic}: header.frame_id {SAMPLE_RATE_KEY}={sample_rate_hz!r}, allowed (0, '
             f'{MAX_SAMPLE_RATE_HZ:g}] Hz')
-    fields = list(msg.fields)
+    fields = list(fields)
     if not fields:
         raise MessageFormatError(f'{topic}: fields is empty, need one FLOAT32 field per channel')
     for i, f in enumerate(fields):
@@ -310,25 +331,25 @@ def _decode_vibration_cloud(msg: RosMessage, topic: str) -> VibrationBlock:
     if len(set(channels)) != n_channels:
         raise MessageFormatError(f'{topic}: fields names {channels} repeat a channel; each '
                                  'channel needs its own name')
-    height, width = int(msg.height), int(msg.width)
+    height, width = int(height), int(width)
     if height != 1:
         raise MessageFormatError(f'{topic}: height={height}, must be 1 (samples along width)')
     if width == 0:
         raise MessageFormatError(f'{topic}: width=0, a block needs at least one sample')
-    if int(msg.point_step) != 4 * n_channels:
+    if int(point_step) != 4 * n_channels:
         raise MessageFormatError(
-            f'{topic}: point_step={int(msg.point_step)}, must be {4 * n_channels} '
+            f'{topic}: point_step={int(point_step)}, must be {4 * n_channels} '
             f'for {n_channels} float32 channels')
-    raw = np.frombuffer(msg.data, dtype=np.uint8)
+    raw = np.frombuffer(data, dtype=np.uint8)
     if raw.size != width * 4 * n_channels:
         raise MessageFormatError(
             f'{topic}: data has {raw.size} bytes, width*point_step is {width * 4 * n_channels}')
-    samples = raw.view('>f4' if msg.is_bigendian else '<f4').reshape(width, n_channels)
-    if msg.is_bigendian:
+    samples = raw.view('>f4' if is_bigendian else '<f4').reshape(width, n_channels)
+    if is_bigendian:
         samples = samples.astype(np.float32)
     return VibrationBlock(
-        stamp_ns=stamp_to_ns(msg.header.stamp), sample_rate_hz=sample_rate_hz,
-        channels=channels, samples=samples, frame_id=frame_id)
+        stamp_ns=stamp_ns, sample_rate_hz=sample_rate_hz,
+        channels=channels, samples=samples, frame_id=frame)
 
 
 # -- speed -------------------------------------------------------------------------------------
@@ -354,20 +375,32 @@ def encode_speed(sample: SpeedSample) -> RosMessage:
 
 def decode_speed(msg: RosMessage, topic: str = TOPIC_SPEED) -> SpeedSample:
     """Return a SpeedSample from a JointState (rclpy or rosbags message)."""
-    names = tuple(map(str, msg.name))
+    return speed_sample(stamp_to_ns(msg.header.stamp), tuple(map(str, msg.name)),
+                        msg.velocity, msg.position, topic)
+
+
+def speed_sample(stamp_ns: int, names: tuple[str, ...], velocity: Any, position: Any,
+                 topic: str = TOPIC_SPEED) -> SpeedSample:
+    """
+    Return the SpeedSample of the fields of a JointState.
+
+    ``stamp_ns`` header stamp (ns); ``names`` (n_shafts,); ``velocity``
+    (n_shafts,) rad/s and ``position`` (n_shafts,) rad or empty, float64
+    sequences (copied). Raises MessageFormatError naming ``topic`` and the field.
+    """
     if not names:
         raise MessageFormatError(f'{topic}: name is empty, need one entry per shaft')
-    velocity = np.array(msg.velocity, dtype=np.float64)
+    velocity = np.array(velocity, dtype=np.float64)
     if velocity.size != len(names):
         raise MessageFormatError(
             f'{topic}: velocity has {velocity.size} entries for {len(names)} names {names}')
-    position = None
-    if len(msg.position):
-        position = np.array(msg.position, dtype=np.float64)
-        if position.size != len(names):
+    position_rad = None
+    if len(position):
+        position_rad = np.array(position, dtype=np.float64)
+        if position_rad.size != len(names):
             raise MessageFormatError(
-                f'{topic}: position has {position.size} entries, must be 0 or {len(names)}')
-    return SpeedSample(stamp_to_ns(msg.header.stamp), names, velocity, position)
+                f'{topic}: position has {position_rad.size} entries, must be 0 or {len(names)}')
+    return SpeedSample(stamp_ns, names, velocity, position_rad)
 
 
 # -- alarms and overall levels (diagnostic_msgs/DiagnosticArray) ------------------------------
