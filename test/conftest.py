@@ -26,6 +26,10 @@ os.environ.update(DDS_ENV)
 # in a private folder, never in the user's campaign history.
 os.environ['XDG_DATA_HOME'] = tempfile.mkdtemp(prefix='rotor_monitor_test_data_')
 atexit.register(shutil.rmtree, os.environ['XDG_DATA_HOME'], ignore_errors=True)
+# The same for the prediction cache (the user's cache directory): a session cache of its own,
+# shared by the session's replays like a campaign's (a test of the cache points at tmp_path).
+os.environ['ROTOR_MONITOR_CACHE_DIR'] = tempfile.mkdtemp(prefix='rotor_monitor_test_cache_')
+atexit.register(shutil.rmtree, os.environ['ROTOR_MONITOR_CACHE_DIR'], ignore_errors=True)
 
 
 @pytest.fixture(scope='session')
