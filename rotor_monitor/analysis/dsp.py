@@ -103,18 +103,38 @@ def channel_spectra(segments: np.ndarray, fs: float,
     FFT axis costs almost twice as much).
     """
     nperseg = segments.shape[-1]
-    w, coherent, power = window_weights(window, nperseg)
+    w = window_weights(window, nperseg)[0]
+    freqs, psd_scale, amplitude_scale = _spectrum_scales(window, nperseg, float(fs))
     # Windowed straight into a new C-ordered array (one pass), transformed in place.
     windowed = np.multiply(segments, w, order='C', dtype=np.float64)
     spec = fft.rfft(windowed, axis=-1, overwrite_x=True)
-    mag2 = spec.real ** 2 + spec.imag ** 2
-    one_sided = np.full(mag2.shape[-1], 2.0)
+    mag2 = np.square(spec.real)
+    mag2 += np.square(spec.imag)
+    psd = mag2 * psd_scale
+    amplitude = np.sqrt(mag2, out=mag2)
+    amplitude *= amplitude_scale
+    return freqs, amplitude, psd
+
+
+@functools.lru_cache(maxsize=32)
+def _spectrum_scales(window: str, nperseg: int,
+                     fs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return (freqs_hz, psd scale, amplitude scale) (n_freq,) each of :func:`channel_spectra`.
+
+    |X|^2 times the psd scale is the one-sided PSD ((m/s^2)^2/Hz); |X|
+    times the amplitude scale the peak amplitude (m/s^2). Cached per grid
+    (the same for every segment of a stream), read-only.
+    """
+    _, coherent, power = window_weights(window, nperseg)
+    one_sided = np.full(nperseg // 2 + 1, 2.0)
     one_sided[0] = 1.0
     if nperseg % 2 == 0:
         one_sided[-1] = 1.0
-    psd = mag2 * (one_sided / (fs * power))
-    amplitude = np.sqrt(mag2) * (one_sided / coherent)
-    return np.fft.rfftfreq(nperseg, 1.0 / fs), amplitude, psd
+    out = (np.fft.rfftfreq(nperseg, 1.0 / fs), one_sided / (fs * power), one_sided / coherent)
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def welch_psd(samples: np.ndarray, fs: float,
@@ -281,16 +301,28 @@ class StreamingSpectrum:
         n_seg = 0 if data.shape[1] < nperseg else 1 + (data.shape[1] - nperseg) // hop
         frames = []
         if n_seg:
-            view = np.lib.stride_tricks.sliding_window_view(data, nperseg, axis=1)
-            segments = np.swapaxes(view[:, ::hop][:, :n_seg], 0, 1)
+            # (n_seg, n_channels, nperseg) view, segment k starting at sample k * hop.
+            step, channel_step = data.strides[1], data.strides[0]
+            segments = np.lib.stride_tricks.as_strided(
+                data, (n_seg, self.n_channels, nperseg), (hop * step, channel_step, step),
+                writeable=False)
             freqs, amplitude, psd = channel_spectra(segments, self.fs, self.config.window)
             half_ns = int(round(nperseg * 0.5e9 / self.fs))
             for k in range(n_seg):
                 self._history.append(psd[k])
                 start_ns = data_ns + int(round(k * hop * 1e9 / self.fs))
-                average = sum(self._history) / len(self._history)
+                average = self._average()
                 frames.append(SpectrumFrame(
                     stamp_ns=start_ns + half_ns, start_ns=start_ns, freqs_hz=freqs,
                     amplitude=amplitude[k].T, psd=average.T, segment=segments[k].T))
         self._pending = data[:, n_seg * hop:].copy()
         return frames
+
+    def _average(self) -> np.ndarray:
+        """Return the mean (n_channels, n_freq) of the kept PSDs, summed oldest first."""
+        first, *rest = self._history
+        total = first + rest[0] if rest else first.copy()
+        for psd in rest[1:]:
+            total += psd
+        total /= len(self._history)
+        return total
