@@ -143,33 +143,54 @@ class SensorHealthMonitor:
                 self.stream['gaps'] += 1
                 restart = True
         self._stream_end = _StreamEnd(block.stamp_ns, n, fs, block.channels)
-        # Channel-major copy: a reduction along axis 0 of (n, n_channels) is strided and
-        # costs ten times one along contiguous rows.
-        rows = np.ascontiguousarray(np.asarray(block.samples, dtype=np.float64).T)
-        finite = np.isfinite(rows)
-        # (n_channels,) bool each
-        nonfinite = np.logical_not(finite.all(axis=1))
-        if nonfinite.any():
-            rows = np.where(finite, rows, 0.0)
-        at_full_scale = np.count_nonzero(np.abs(rows) >= 0.99 * cfg.full_scale_m_s2, axis=1)
-        clipped: np.ndarray = at_full_scale / max(n, 1) > cfg.clip_fraction
-        flat: np.ndarray = np.ptp(rows, axis=1) <= cfg.flat_ptp_m_s2 if n else \
-            np.ones_like(clipped)
-        for i, name in enumerate(block.channels):
+        rows, nonfinite, clipped, flat = self._sample_problems(block.samples)
+        for name, bad_values, bad_clip, bad_flat in zip(
+                block.channels, nonfinite.tolist(), clipped.tolist(), flat.tolist()):
             ch = self._channels.get(name)
             if ch is None:
                 ch = self._channels[name] = _ChannelHealth(source=f'sensor_health/{name}')
             ch.counts['blocks'] += 1
             problems = []
-            for flag, label, key in ((nonfinite[i], 'NaN/inf samples', 'nonfinite_blocks'),
-                                     (clipped[i], 'clipped', 'clipped_blocks'),
-                                     (flat[i] and not nonfinite[i], 'flat-lined', 'flat_blocks')):
+            for flag, label, key in ((bad_values, 'NaN/inf samples', 'nonfinite_blocks'),
+                                     (bad_clip, 'clipped', 'clipped_blocks'),
+                                     (bad_flat and not bad_values, 'flat-lined', 'flat_blocks')):
                 if flag:
                     ch.counts[key] += 1
                     problems.append(label)
             self._record(ch, block.stamp_ns, data=True, problem=', '.join(problems))
         return BlockCheck(drop=False, restart=restart, bad=nonfinite | clipped | flat,
                           samples=rows.T)
+
+    def _sample_problems(self, samples: np.ndarray) -> tuple[np.ndarray, ...]:
+        """
+        Return (rows, nonfinite, clipped, flat) of block samples (n, n_channels).
+
+        ``rows`` (n_channels, n) float64 copy, non-finite values set to 0;
+        the flags (n_channels,) bool. One max and one min per channel give
+        the flat line (peak-to-peak), NaN/inf (they reach the max or min)
+        and whether any sample can be at full scale; the samples are counted
+        only then.
+        """
+        cfg = self.config
+        # Channel-major copy: a reduction along axis 0 of (n, n_channels) is strided and
+        # costs ten times one along contiguous rows.
+        rows = np.asarray(samples).T.astype(np.float64, order='C')
+        n = rows.shape[1]
+        if not n:
+            none = np.zeros(rows.shape[0], bool)
+            return rows, none, none, ~none
+        high, low = rows.max(axis=1), rows.min(axis=1)
+        nonfinite = ~(np.isfinite(high) & np.isfinite(low))
+        if nonfinite.any():
+            rows = np.where(np.isfinite(rows), rows, 0.0)
+            high, low = rows.max(axis=1), rows.min(axis=1)
+        full_scale = 0.99 * cfg.full_scale_m_s2
+        clipped = np.zeros(rows.shape[0], bool)
+        reach = np.maximum(high, -low) >= full_scale
+        if reach.any():
+            at_full_scale = np.count_nonzero(np.abs(rows[reach]) >= full_scale, axis=1)
+            clipped[reach] = at_full_scale / n > cfg.clip_fraction
+        return rows, nonfinite, clipped, high - low <= cfg.flat_ptp_m_s2
 
     def check_speed(self, sample: SpeedSample, index: int) -> str:
         """
