@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from rotor_model import api684
 from rotor_model.errors import RotorModelError
-from rotor_model.modal import mac, modes, same_physical_mode
+from rotor_model.modal import blas_single_thread, mac, modes, same_physical_mode
 from rotor_model.results import (
     CampbellResult,
     CriticalSpeed,
@@ -131,6 +131,14 @@ def campbell(model: 'RotorModel', speeds: Optional[ArrayLike] = None, count: int
     per tracked mode, the critical speeds (each refined by one solve at the
     crossing) and the instability onsets.
     """
+    with blas_single_thread():   # tracking's many small MAC products too, not only the solves
+        return _campbell(model, speeds, count, orders, progress)
+
+
+def _campbell(model: 'RotorModel', speeds: Optional[ArrayLike], count: int,
+              orders: Optional[Sequence[float]],
+              progress: Optional[Callable[[int, int], object]]) -> CampbellResult:
+    """Campbell diagram of :func:`campbell` (its arguments), BLAS already single-threaded."""
     cfg = model.config
     note = ''
     if speeds is None:

@@ -17,7 +17,7 @@ mixture; :func:`modes` replaces each by a canonical basis — backward and
 forward circular whirl when the pair moves the shaft laterally, the y and z
 planes otherwise — so labels and shapes do not depend on CPU or BLAS.
 """
-from typing import Optional, Sequence, TYPE_CHECKING
+from typing import Any, Optional, Sequence, TYPE_CHECKING
 
 import numpy as np
 from rotor_model.api684 import UNDAMPED
@@ -129,6 +129,17 @@ def conditioning_warnings(model: 'RotorModel') -> list[str]:
     return lines
 
 
+def blas_single_thread() -> Any:
+    """
+    Return a context manager that runs BLAS on one thread inside it.
+
+    Threaded BLAS only slows the small, latency-bound products and
+    factorizations of these models (a 240-DOF MAC matrix takes ~20x longer on
+    two threads of a loaded 2-core test-cell PC than on one).
+    """
+    return _BLAS.limit(limits=1, user_api='blas')
+
+
 def eigen(model: 'RotorModel', speed: float = 0.0,
           count: Optional[int] = None) -> tuple[np.ndarray, np.ndarray]:
     """
@@ -140,9 +151,7 @@ def eigen(model: 'RotorModel', speed: float = 0.0,
     m, c, k = model.system(speed)
     n = model.ndof
     sigma = _shift(k, m)
-    # Threaded BLAS only slows these small, latency-bound factorizations (badly so
-    # on a loaded 2-core test-cell PC), so the solve runs single-threaded.
-    with _BLAS.limit(limits=1, user_api='blas'):
+    with blas_single_thread():
         if count is None or n <= DENSE_LIMIT:
             lam, vec = _dense_eig(m, c, k, sigma)
         else:
