@@ -43,9 +43,10 @@ def test_dashboard_gets_speed_spectrum_campbell_and_alarm_log(tmp_path):
     np.testing.assert_allclose(column(got['/speed/engine'], 'Scalars:scalars'), rpm)
     signal = column(got['/signal/de_y'], 'Scalars:scalars')
     assert signal.size == 20 * len(range(0, 1024, 10)) and abs(signal.max() - 0.8) < 0.01
-    spectrum = got['/spectrum/de_y'][-1]
-    values = np.array(rows([spectrum], 'BarChart:values')[-1][0]['buffer'])
-    freqs = np.array(rows([spectrum], 'BarChart:abscissa')[-1][0]['buffer'])
+    # The abscissa goes with the first spectrum only (the viewer joins it at its latest time).
+    spectra = got['/spectrum/de_y']
+    values = np.array(rows(spectra, 'BarChart:values')[-1][0]['buffer'])
+    freqs = np.array(rows(spectra, 'BarChart:abscissa')[-1][0]['buffer'])
     assert abs(freqs[np.argmax(values)] - 25.0) < 2.5 and abs(values.max() - 0.8) < 0.05
     amp_1x = column(got['/orders/de_y/1x'], 'Scalars:scalars')
     np.testing.assert_allclose(amp_1x, 0.8 / omega * 1e3, rtol=0.01)

@@ -35,13 +35,15 @@ RERUN_SPECTRUM_S = 2.0
 RERUN_WATERFALL_S = 10.0
 # Rows of a time series sent to replay.rrd in one send_columns call (not one log per sample).
 RERUN_COLUMN_ROWS = 4096
+# Bag time (s) of contiguous signal sent to replay.rrd in one send_columns call per channel.
+RERUN_SIGNAL_S = 20.0
 
 
 class _Dashboard:
     """
     What of a replay goes to its .rrd, and when: a dashboard of the run, not every segment.
 
-    Every block's signal (contiguous blocks ~RERUN_SPECTRUM_S at a time),
+    Every block's signal (contiguous blocks up to RERUN_SIGNAL_S at a time),
     the speed 5 times a second, all alarms; spectra with their levels and
     orders every RERUN_SPECTRUM_S of bag time, the waterfalls every
     RERUN_WATERFALL_S: the report has every segment, the .rrd stays small.
@@ -85,7 +87,7 @@ class _Dashboard:
         if pending and (block is None or block.channels != pending[0].channels or
                         block.sample_rate_hz != pending[0].sample_rate_hz or
                         block.stamp_ns != pending[-1].stamp_ns + pending[-1].duration_ns or
-                        block.stamp_ns - pending[0].stamp_ns >= RERUN_SPECTRUM_S * NS):
+                        block.stamp_ns - pending[0].stamp_ns >= RERUN_SIGNAL_S * NS):
             first = pending[0]
             self.view.log_now(VibrationBlock(first.stamp_ns, first.sample_rate_hz, first.channels,
                                              np.concatenate([b.samples for b in pending])))

@@ -32,10 +32,12 @@ transform flips y up and scales it to a square view; their views show every
 point logged up to the time cursor, so the worker keeps no growing history.
 
 Offline (``column_rows`` > 0) the time series (speed, overall levels, order
-amplitudes and order tracks) are collected per entity and sent
-``column_rows`` rows at a time with Rerun's columnar ``send_columns``
-instead of one ``log`` call per sample: the calls, not the values, are what
-logging costs.
+amplitudes and order tracks), the spectra and the waterfall images are
+collected per entity and sent ``column_rows`` rows at a time with Rerun's
+columnar ``send_columns`` instead of one ``log`` call per row
+(:mod:`rotor_monitor.views.rerun_columns`): the calls, not the values, are
+what logging costs. Live, spectra and images go out one row per call as they
+come, the same way.
 """
 from collections import deque
 from dataclasses import dataclass
@@ -63,6 +65,15 @@ from rotor_monitor.records import (
     WARN,
 )
 from rotor_monitor.views.layout import blueprint, order_name
+from rotor_monitor.views.rerun_columns import (
+    ColumnBuffer,
+    image,
+    marks,
+    POINT,
+    SCALAR,
+    time_column,
+    TRACK_RADIUS,
+)
 
 # What the dashboard logs (:meth:`RerunView.submit`, :meth:`RerunView.log_now`).
 DashboardRecord = Union[SpeedSample, VibrationBlock, Prediction, ComparatorOutput, AlarmEvent]
@@ -71,8 +82,12 @@ TEXT_LEVEL = {OK: rr.TextLogLevel.INFO, WARN: rr.TextLogLevel.WARN,
               ERROR: rr.TextLogLevel.ERROR, STALE: rr.TextLogLevel.DEBUG}
 # Frequency bins of a waterfall image at most (wider spectra: the loudest bin of each group).
 WATERFALL_BINS = 512
-# Radius of an order-track point (negative: UI points, as rr.Radius.ui_points).
-TRACK_RADIUS = -1.5
+# The waterfall images: spectrum frames (or speed bins) x frequency bins.
+TIME_WATERFALL = image(('frame', 'frequency'))
+SPEED_WATERFALL = image(('speed_bin', 'frequency'))
+# The Campbell plot's measured points: peaks found in a spectrum, the orders at the speed now.
+MEASURED_PEAKS = marks((0, 120, 255), rr.Radius.ui_points(2.0))
+OPERATING_POINT = marks((255, 0, 0), rr.Radius.ui_points(5.0))
 # Top of the Campbell plot over the highest predicted mode: order lines, measured peaks and
 # operating points above it are cut there, or the auto-fitted view would squash the modes.
 CAMPBELL_HEADROOM = 1.1
@@ -133,8 +148,9 @@ class RerunView:
     whole waterfalls with each spectrum would grow a saved .rrd by about
     0.5 MB per channel and segment; they are logged as float16 dB, at most
     WATERFALL_BINS frequency bins wide. ``column_rows`` > 0 (offline) sends
-    the time series in columns of that many rows (see the module docstring;
-    :meth:`close` sends the rest); 0 logs every value as it comes (live).
+    the time series, spectra and images in columns of that many rows (see
+    the module docstring; :meth:`close` sends the rest); 0 logs every row as
+    it comes (live).
     """
 
     def __init__(self, sinks, application_id='rotor_monitor', recording_id=None,
@@ -162,10 +178,9 @@ class RerunView:
         self._speed_waterfall = {}
         self._tracks_scaled = False
         self.column_rows = int(column_rows)
-        # entity -> (stamps ns, values): rows not yet sent as columns.
-        self._pending = {}
         self._server = None
         self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        self._columns = ColumnBuffer(self.rec, self.column_rows)
         targets = [rr.FileSink(sinks.save_path)] if sinks.save_path else []
         if sinks.serve_grpc:
             self.url = self._start_server(int(sinks.grpc_port))
@@ -296,25 +311,11 @@ class RerunView:
             self.rec.log(entity, rr.Scalars(value) if np.ndim(value) == 0 else
                          rr.Points2D([value], radii=TRACK_RADIUS))
             return
-        stamps, values = self._pending.setdefault(entity, ([], []))
-        stamps.append(stamp_ns)
-        values.append(value)
-        if len(stamps) >= self.column_rows:
-            self._send_column(entity)
-
-    def _send_column(self, entity):
-        """Send the pending rows of one entity with one send_columns call."""
-        stamps, values = self._pending.pop(entity)
-        index = [rr.TimeColumn('stamp', timestamp=np.array(stamps, 'datetime64[ns]'))]
-        values = np.asarray(values, dtype=float)
-        columns = rr.Scalars.columns(scalars=values) if values.ndim == 1 else \
-            rr.Points2D.columns(positions=values, radii=np.full(len(values), TRACK_RADIUS))
-        self.rec.send_columns(entity, indexes=index, columns=columns)
+        self._columns.add(entity, SCALAR if np.ndim(value) == 0 else POINT, stamp_ns, value)
 
     def flush_columns(self) -> None:
-        """Send every pending time-series row (offline; :meth:`close` calls it)."""
-        for entity in list(self._pending):
-            self._send_column(entity)
+        """Send every pending row (offline; :meth:`close` calls it)."""
+        self._columns.flush()
 
     def _log_speed(self, sample):
         """Log every shaft speed in rpm."""
@@ -331,7 +332,7 @@ class RerunView:
         samples = block.samples[::step]
         times = block.stamp_ns + np.arange(samples.shape[0]) * int(step * 1e9
                                                                    / block.sample_rate_hz)
-        index = [rr.TimeColumn('stamp', timestamp=times.astype('datetime64[ns]'))]
+        index = [time_column(times)]
         for i, name in enumerate(block.channels):
             self.rec.send_columns(f'signal/{name}', indexes=index,
                                   columns=rr.Scalars.columns(scalars=samples[:, i]))
@@ -377,12 +378,11 @@ class RerunView:
     def _log_output(self, out):
         """Log spectra, waterfalls, overall levels, order tracks, peaks and events."""
         for frame in out.spectra[-1:]:
-            self.rec.set_time('stamp', timestamp=_stamp(frame.stamp_ns))
             keep = frame.freqs_hz <= self.max_freq_hz
             freqs = frame.freqs_hz[keep]
             for i, name in enumerate(out.channels):
                 amplitude = frame.amplitude[keep, i]
-                self.rec.log(f'spectrum/{name}', rr.BarChart(amplitude, abscissa=freqs))
+                self._columns.add_bars(f'spectrum/{name}', frame.stamp_ns, amplitude, freqs)
                 self._log_waterfalls(name, _db(amplitude), out)
         for overall in out.overall[-1:]:
             for o in overall:
@@ -391,11 +391,9 @@ class RerunView:
         for track in out.orders[-1:]:
             self._log_orders(track, out.channels)
         for peaks in out.peaks[-1:]:
-            self.rec.set_time('stamp', timestamp=_stamp(peaks.stamp_ns))
             freqs = peaks.freqs_hz[peaks.freqs_hz <= self._campbell_top_hz]
-            self.rec.log('campbell/measured_peaks', rr.Points2D(
-                np.column_stack([np.full(freqs.size, peaks.speed_rpm), freqs]),
-                colors=[[0, 120, 255]], radii=rr.Radius.ui_points(2.0)))
+            self._columns.add('campbell/measured_peaks', MEASURED_PEAKS, peaks.stamp_ns, (
+                np.column_stack([np.full(freqs.size, peaks.speed_rpm), freqs]), None))
         self._log_events(out.events)
 
     def _log_waterfalls(self, name, row_db, out):
@@ -420,32 +418,30 @@ class RerunView:
         if last is not None and 0 <= stamp - last < self.waterfall_period_ns:
             return
         self._waterfall_logged_ns[name] = stamp
-        self.rec.log(f'waterfall/time/{name}', rr.Tensor(
-            np.array(rows, np.float16), dim_names=['frame', 'frequency']))
+        self._columns.add(f'waterfall/time/{name}', TIME_WATERFALL, stamp,
+                          np.array(rows, np.float16))
         if grid is not None:
-            self.rec.log(f'waterfall/speed/{name}', rr.Tensor(
-                np.nan_to_num(grid, nan=float(np.nanmin(grid))).astype(np.float16),
-                dim_names=['speed_bin', 'frequency']))
+            self._columns.add(f'waterfall/speed/{name}', SPEED_WATERFALL, stamp, np.nan_to_num(
+                grid, nan=float(np.nanmin(grid))).astype(np.float16))
 
     def _log_orders(self, track, channels):
         """Log order amplitudes (mm/s peak) against time and against speed."""
         if not self._tracks_scaled:
             self._plot_root('order_tracks', max(float(self.speed_edges[-1]), 1.0), 10.0)
             self._tracks_scaled = True
-        if tuple(track.orders) != self._orders:
+        if tuple(track.orders) != self._orders or tuple(channels) != self._channels:
             # The layout colours each order's series and names the colours in the titles, so
             # it waits for the orders: a viewer given two layouts in a row may show either.
+            # The channels come with them (the signal, logged later, then changes nothing).
             self._orders = tuple(float(o) for o in track.orders)
+            self._channels = tuple(channels)
             self.rec.send_blueprint(blueprint(self._channels, self._orders))
-        self.rec.set_time('stamp', timestamp=_stamp(track.stamp_ns))
         omega = track.speed_rpm / RPM_PER_RAD_S
         velocity = track.amplitude / (track.orders[:, None] * omega) * 1e3
         shown = track.orders[track.orders * track.speed_rpm / 60.0 <= self._campbell_top_hz]
-        self.rec.log('campbell/operating_point', rr.Points2D(
+        self._columns.add('campbell/operating_point', OPERATING_POINT, track.stamp_ns, (
             np.column_stack([np.full(shown.size, track.speed_rpm),
-                             shown * track.speed_rpm / 60.0]),
-            labels=[order_name(o) for o in shown], colors=[[255, 0, 0]],
-            radii=rr.Radius.ui_points(5.0)))
+                             shown * track.speed_rpm / 60.0]), [order_name(o) for o in shown]))
         for i, name in enumerate(channels):
             for j, order in enumerate(track.orders):
                 value = float(velocity[j, i])
