@@ -15,6 +15,7 @@ Kinds of rows (the value each takes):
   changes — the viewer joins each component at its latest time, so it is
   not repeated);
 * ``image(dim_names)`` a 2-D array (``Tensor`` with those dimension names);
+* :data:`TEXT` a (text, level) pair (``TextLog``; level a ``rr.TextLogLevel``);
 * ``marks(colour, radius)`` a (positions (k, 2), labels or None) pair
   (``Points2D`` of k points, any k, in one colour and radius).
 
@@ -99,6 +100,12 @@ def POINT(values: list) -> Any:  # noqa: N802
 def BARS(values: list) -> Any:  # noqa: N802
     """Return 1-D arrays as a BarChart values column."""
     return [rr.ComponentColumn(rr.BarChart.descriptor_values(), tensor_batch(values))]
+
+
+def TEXT(values: list) -> Any:  # noqa: N802
+    """Return (text, level) pairs as a TextLog column."""
+    return rr.TextLog.columns(text=[text for text, _ in values],
+                              level=[level for _, level in values])
 
 
 def _images(values: list, dim_names: Sequence[str]) -> Any:

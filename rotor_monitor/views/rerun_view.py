@@ -71,6 +71,7 @@ from rotor_monitor.views.rerun_columns import (
     marks,
     POINT,
     SCALAR,
+    TEXT,
     time_column,
     TRACK_RADIUS,
 )
@@ -300,18 +301,18 @@ class RerunView:
         else:
             raise TypeError(f'unknown record type {type(record).__name__}')
 
-    def _series(self, entity, stamp_ns, value):
+    def _series(self, entity, stamp_ns, value, kind=SCALAR):
         """
-        Log one row of a time series: a scalar, or an order-track point (x, y).
+        Log one row of a time series: a SCALAR, or an order-track POINT (x, y).
 
         With ``column_rows`` the row waits in a column sent when full.
         """
         if not self.column_rows:
             self.rec.set_time('stamp', timestamp=_stamp(stamp_ns))
-            self.rec.log(entity, rr.Scalars(value) if np.ndim(value) == 0 else
+            self.rec.log(entity, rr.Scalars(value) if kind is SCALAR else
                          rr.Points2D([value], radii=TRACK_RADIUS))
             return
-        self._columns.add(entity, SCALAR if np.ndim(value) == 0 else POINT, stamp_ns, value)
+        self._columns.add(entity, kind, stamp_ns, value)
 
     def flush_columns(self) -> None:
         """Send every pending row (offline; :meth:`close` calls it)."""
@@ -380,10 +381,11 @@ class RerunView:
         for frame in out.spectra[-1:]:
             keep = frame.freqs_hz <= self.max_freq_hz
             freqs = frame.freqs_hz[keep]
+            amplitudes = frame.amplitude[keep]
+            levels_db = _db(amplitudes)
             for i, name in enumerate(out.channels):
-                amplitude = frame.amplitude[keep, i]
-                self._columns.add_bars(f'spectrum/{name}', frame.stamp_ns, amplitude, freqs)
-                self._log_waterfalls(name, _db(amplitude), out)
+                self._columns.add_bars(f'spectrum/{name}', frame.stamp_ns, amplitudes[:, i], freqs)
+                self._log_waterfalls(name, levels_db[:, i], out)
         for overall in out.overall[-1:]:
             for o in overall:
                 self._series(f'overall/{o.sensor}/velocity_rms_mm_s', o.stamp_ns,
@@ -404,22 +406,21 @@ class RerunView:
             padded = np.pad(row_db, (0, -row_db.size % group), constant_values=-np.inf)
             row_db = padded.reshape(-1, group).max(axis=1)
         rows = self._waterfall.setdefault(name, deque(maxlen=self.waterfall_rows))
-        rows.append(row_db)
+        rows.append(row_db.astype(np.float16))
         rpm = out.overall[-1][0].speed_rpm if out.overall and out.overall[-1] else math.nan
         grid = self._speed_waterfall.get(name)
         if math.isfinite(rpm) and self.speed_edges.size >= 2:
             if grid is None or grid.shape[1] != row_db.size:
                 grid = np.full((self.speed_edges.size, row_db.size), np.nan, np.float32)
                 self._speed_waterfall[name] = grid
-            k = int(np.clip(np.searchsorted(self.speed_edges, rpm) - 1, 0, grid.shape[0] - 1))
+            k = min(max(int(np.searchsorted(self.speed_edges, rpm)) - 1, 0), grid.shape[0] - 1)
             grid[k] = row_db
         stamp = out.spectra[-1].stamp_ns
         last = self._waterfall_logged_ns.get(name)
         if last is not None and 0 <= stamp - last < self.waterfall_period_ns:
             return
         self._waterfall_logged_ns[name] = stamp
-        self._columns.add(f'waterfall/time/{name}', TIME_WATERFALL, stamp,
-                          np.array(rows, np.float16))
+        self._columns.add(f'waterfall/time/{name}', TIME_WATERFALL, stamp, np.stack(rows))
         if grid is not None:
             self._columns.add(f'waterfall/speed/{name}', SPEED_WATERFALL, stamp, np.nan_to_num(
                 grid, nan=float(np.nanmin(grid))).astype(np.float16))
@@ -447,11 +448,11 @@ class RerunView:
                 value = float(velocity[j, i])
                 self._series(f'orders/{name}/{order_name(order)}', track.stamp_ns, value)
                 self._series(f'order_tracks/{name}/{order_name(order)}', track.stamp_ns,
-                             (float(track.speed_rpm), value))
+                             (float(track.speed_rpm), value), POINT)
 
     def _log_events(self, events):
         """Log alarm events to the alarm log."""
         for event in events:
-            self.rec.set_time('stamp', timestamp=_stamp(event.stamp_ns))
-            self.rec.log('alarms/log', rr.TextLog(f'[{event.source}] {event.message}',
-                                                  level=TEXT_LEVEL.get(event.level)))
+            self._columns.add('alarms/log', TEXT, event.stamp_ns, (
+                f'[{event.source}] {event.message}',
+                TEXT_LEVEL.get(event.level) or rr.TextLogLevel(f'LEVEL {event.level}')))
