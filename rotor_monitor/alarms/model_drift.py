@@ -102,6 +102,8 @@ class ModelDriftMonitor:
             return events
         peaks = peaks[peaks > 0]
         valid = np.flatnonzero(f_pred > 0)
+        if not self._may_pair(peaks, f_pred[valid], band_hz):
+            return events
         pairing = pair(peaks, f_pred[valid],
                        separation_tolerance_pct(f_pred[valid], cfg.search_pct),
                        band_hz=band_hz)
@@ -124,6 +126,25 @@ class ModelDriftMonitor:
                                          mode.describe()))
         self._level = WARN if any(m.alarm.level > OK for m in self._modes.values()) else OK
         return events
+
+    def _may_pair(self, peaks_hz: np.ndarray, predicted_hz: np.ndarray,
+                  band_hz: tuple[float, float] | None) -> bool:
+        """
+        Return False when no peak (k,) Hz lies within ``search_pct`` of an in-band mode (n,) Hz.
+
+        No mode's tolerance exceeds ``search_pct``, so then nothing pairs:
+        most spectra (forced response, noise) are let go without the
+        one-to-one assignment.
+        """
+        if band_hz is not None:
+            predicted_hz = predicted_hz[(predicted_hz >= band_hz[0]) &
+                                        (predicted_hz <= band_hz[1])]
+        if not peaks_hz.size or not predicted_hz.size:
+            return False
+        # The ratio as rotor_model.pairing.pair measures it; a hair of slack so that the
+        # last bit of a log1p never decides.
+        ratio = np.abs(np.log(predicted_hz[None, :] / peaks_hz[:, None]))
+        return bool(np.any(ratio <= math.log1p(self.config.search_pct / 100.0) * (1 + 1e-9)))
 
     @property
     def level(self) -> AlarmLevel:

@@ -305,6 +305,36 @@ class Comparator:
             self._weights = (key, band_weights(freqs_hz, band))
         return self._weights[1]
 
+    def order_frame(self, frame: SpectrumFrame, sample_rate_hz: float) -> OrderFrame | None:
+        """
+        Return the order tracks of a segment just analysed (None without a fresh speed > 0).
+
+        What :meth:`on_vibration` adds to ``orders`` for each segment with
+        ``order_tracks``, for one ``frame`` of its output on demand (the
+        replay's dashboard shows one segment of a block): the shaft angle
+        is the one held now, so ask before the next speed sample.
+        """
+        rpm = self._rpm_at(frame.stamp_ns)
+        return self._order_frame(frame, sample_rate_hz, rpm) if rpm > 0 else None
+
+    def _rpm_at(self, stamp_ns: int) -> float:
+        """Return the reference speed (rpm) at ``stamp_ns``, NaN without a fresh speed sample."""
+        end_ns = self._speed.end_ns
+        fresh = end_ns is not None and abs(stamp_ns - end_ns) <= \
+            self.config.critical.stale_timeout_s * NS
+        return float(self._speed.omega_at(np.asarray(stamp_ns))) * RPM_PER_RAD_S \
+            if fresh else math.nan
+
+    def _order_frame(self, frame: SpectrumFrame, fs: float, rpm: float) -> OrderFrame:
+        """Return the OrderFrame of ``frame`` (``fs`` Hz) at ``rpm`` from the shaft angle."""
+        orders = self._orders()
+        times = frame.start_ns + np.arange(frame.segment.shape[0]) * (NS / fs)
+        amps = order_amplitudes(frame.segment, fs, self._speed.angle_at(times), orders,
+                                self.config.spectrum.window)
+        phase = np.degrees(np.angle(amps)) if self._speed.phase_reference == 'tach' \
+            else np.full(amps.shape, math.nan)
+        return OrderFrame(frame.stamp_ns, rpm, orders, np.abs(amps), phase)
+
     def _analyse(self, frame: SpectrumFrame, fs: float, out: ComparatorOutput) -> None:
         """Overall levels, order tracks, peaks and alarms of one spectrum segment."""
         cfg = self.config
@@ -312,24 +342,15 @@ class Comparator:
         psd = frame.psd.T  # (n_channels, n_freq), contiguous
         acc, velocity = np.sqrt(self._band_weights(frame.freqs_hz, band) @ frame.psd)
         vel_mm_s = velocity * 1e3
-        end_ns = self._speed.end_ns
-        fresh = end_ns is not None and abs(frame.stamp_ns - end_ns) <= \
-            cfg.critical.stale_timeout_s * NS
-        rpm = float(self._speed.omega_at(np.asarray(frame.stamp_ns))) * RPM_PER_RAD_S \
-            if fresh else math.nan
+        rpm = self._rpm_at(frame.stamp_ns)
         amp_1x = phase_1x = (math.nan,) * len(self.channels)
         if rpm > 0 and cfg.order_tracks:
-            orders = self._orders()
-            times = frame.start_ns + np.arange(frame.segment.shape[0]) * (NS / fs)
-            theta = self._speed.angle_at(times)
-            amps = order_amplitudes(frame.segment, fs, theta, orders, cfg.spectrum.window)
-            phase = np.degrees(np.angle(amps)) if self._speed.phase_reference == 'tach' \
-                else np.full(amps.shape, math.nan)
-            out.orders.append(OrderFrame(frame.stamp_ns, rpm, orders, np.abs(amps), phase))
-            one = int(np.argmin(np.abs(orders - 1.0)))
+            track = self._order_frame(frame, fs, rpm)
+            out.orders.append(track)
+            one = int(np.argmin(np.abs(track.orders - 1.0)))
             omega = rpm / RPM_PER_RAD_S
-            amp_1x = (np.abs(amps[one]) / omega * 1e3).tolist()
-            phase_1x = phase[one].tolist()
+            amp_1x = (track.amplitude[one] / omega * 1e3).tolist()
+            phase_1x = track.phase_deg[one].tolist()
         passing = self.critical.passing
         good = []
         overall = []

@@ -70,11 +70,20 @@ class _Dashboard:
                 self.view.log_now(record)
         else:
             self._signal(record)
-        due = bool(out.spectra) and (self._output_due_ns is None or stamp >= self._output_due_ns)
+        due = self._spectra_due(stamp, out)
         if due:
             self._output_due_ns = stamp + int(RERUN_SPECTRUM_S * NS)
         if out.events or due:
             self.view.log_now(out)
+
+    def shows(self, stamp_ns: int, out: ComparatorOutput) -> bool:
+        """Whether :meth:`add` logs ``out``, the output for a record stamped ``stamp_ns``."""
+        return bool(out.events) or self._spectra_due(stamp_ns, out)
+
+    def _spectra_due(self, stamp_ns: int, out: ComparatorOutput) -> bool:
+        """Whether the spectra of ``out`` are due (RERUN_SPECTRUM_S after the last logged)."""
+        return bool(out.spectra) and (self._output_due_ns is None or
+                                      stamp_ns >= self._output_due_ns)
 
     def _signal(self, block: Optional[VibrationBlock]) -> None:
         """
@@ -115,10 +124,10 @@ class AlarmReplay:
         """Compare with ``prediction`` as the comparator node configured by ``settings``."""
         self.settings = settings
         # The live node's core. Its time-domain order amplitudes feed no alarm, only the
-        # dashboard: computed only for the .rrd (the report tracks orders in the angle domain).
-        self.comparator = Comparator(replace(
-            settings.comparator,
-            order_tracks=settings.comparator.order_tracks and bool(settings.rerun_path)))
+        # dashboard, which shows those of one segment now and then: asked for those only,
+        # and only for the .rrd (the report tracks orders in the angle domain).
+        self.comparator = Comparator(replace(settings.comparator, order_tracks=False))
+        self._order_tracks = settings.comparator.order_tracks and bool(settings.rerun_path)
         self.events: list[AlarmEvent] = []
         self.events_dropped = 0
         self._collect(self.comparator.on_prediction(prediction))
@@ -227,7 +236,23 @@ class AlarmReplay:
         for peaks in out.peaks:
             self.cascade.add_peaks(peaks.speed_rpm, peaks.freqs_hz)
         if self._dashboard is not None:
+            if self._order_tracks and self._dashboard.shows(block.stamp_ns, out):
+                self._add_order_track(out, block.sample_rate_hz)
             self._dashboard.add(block, out)
+
+    def _add_order_track(self, out: ComparatorOutput, sample_rate_hz: float) -> None:
+        """
+        Add to ``out`` the order tracks of its last segment with a speed, the ones shown.
+
+        The dashboard logs the last OrderFrame of the outputs it shows; the
+        live node's order tracks of every segment would be computed for
+        nothing.
+        """
+        for frame in reversed(out.spectra):
+            track = self.comparator.order_frame(frame, sample_rate_hz)
+            if track is not None:
+                out.orders.append(track)
+                return
 
     def close(self) -> None:
         """Finish the .rrd, if any (log what is pending, flush, close)."""
