@@ -21,7 +21,7 @@ import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-CHILD = r'''
+CHILD = r"""
 import json, sys, time
 t0 = time.process_time()
 from rotor_model.config import load_config
@@ -32,7 +32,7 @@ prediction, origin = kept_prediction(rig, int(sys.argv[2]))
 t2 = time.process_time()
 print(json.dumps({'import_s': t1 - t0, 'cpu_s': t2 - t1, 'source': origin['source'],
                   'criticals': len(prediction.critical_speeds)}))
-'''
+"""
 
 
 def one_process(config: str, n_modes: int, cache: str) -> dict:
