@@ -16,6 +16,13 @@ from rotor_model.errors import ConfigError
 from rotor_model.results import CriticalSpeed
 from rotor_model.units import NS
 from rotor_monitor.alarms.common import fmt
+from rotor_monitor.alarms.critical_bands import (
+    band_edges,
+    CriticalBand,
+    EDGE_SLACK,
+    QuietLimits,
+    Stay,
+)
 from rotor_monitor.alarms.speed_rate import SpeedRate
 from rotor_monitor.records import (
     AlarmEvent,
@@ -78,39 +85,6 @@ class CriticalSpeedConfig:
             raise ConfigError(f'dwell_time_s={self.dwell_time_s}, must be >= 0 s')
 
 
-@dataclass
-class _Stay:
-    """
-    One stay inside a critical speed's margin (ns of message time, rpm).
-
-    ``entry_side`` +1 entered from above the critical speed, -1 from below,
-    0 unknown (the first speed after a stale gap); ``steady_ns`` the
-    quasi-steady time inside so far; ``outside_since_ns`` when the speed
-    left margin + hysteresis (None while back inside); ``tripped`` dwell ERROR.
-    """
-
-    entry_ns: int
-    entry_rpm: float
-    entry_side: int
-    outside_since_ns: int | None = None
-    steady_ns: int = 0
-    tripped: bool = False
-
-
-@dataclass(frozen=True)
-class _CriticalBand:
-    """One watched critical speed and its margin (%)."""
-
-    critical: CriticalSpeed
-    margin_pct: float
-
-    def label(self) -> str:
-        """Return the operator name of this critical speed."""
-        c = self.critical
-        return (f'{c.rpm:.0f} rpm (mode {c.mode_index} {c.family} {c.whirl}, '
-                f'order {c.order:g}, {c.frequency_hz:.1f} Hz)')
-
-
 class CriticalSpeedMonitor:
     """
     Running speed of the reference shaft against the predicted critical speeds.
@@ -121,7 +95,9 @@ class CriticalSpeedMonitor:
     quasi-steady time inside (speed rate below ``steady_rate_rpm_s``)
     exceeds ``dwell_time_s``, or the whole time inside exceeds
     ``max_inside_time_s``. Only the bands near the speed are stepped (the
-    others cannot change state), so many critical speeds cost little.
+    others cannot change state), so many critical speeds cost little; a
+    sample that crosses no band edge and trips nothing is a quiet step
+    that touches no band at all (most samples of a 100 Hz tach).
     """
 
     SOURCE = 'critical_speed'
@@ -129,12 +105,22 @@ class CriticalSpeedMonitor:
     def __init__(self, config: CriticalSpeedConfig = CriticalSpeedConfig()) -> None:
         """Start with no critical speeds and no speed (STALE)."""
         self.config = config
-        self._bands: list[_CriticalBand] = []
+        self._bands: list[CriticalBand] = []
         # The stays inside a margin by band index: these bands are stepped whatever the speed.
-        self._stays: dict[int, _Stay] = {}
+        self._stays: dict[int, Stay] = {}
         self._order: list[int] = []
         self._sorted_rpm: list[float] = []
         self._reach = 0.0
+        # Sorted speeds (rpm) where a band's state can change (see band_edges); None: no quiet
+        # steps (a margin the edges cannot describe).
+        self._edges: list[float] | None = []
+        # Every band inside its margin has a stay (a full step ran since the bands changed).
+        self._settled = False
+        # Quasi-steady time (ns) of the quiet steps since the last full step, not yet added to
+        # the stays inside (the same for each of them), and what the quiet steps test
+        # (QuietLimits of the stays; None: to be taken again).
+        self._pending_steady_ns = 0
+        self._limits: QuietLimits | None = None
         self._last_ns: int | None = None
         self._last_rpm = math.nan
         self._stale = True
@@ -147,13 +133,15 @@ class CriticalSpeedMonitor:
     def set_critical_speeds(self, critical_speeds: list[CriticalSpeed]) -> None:
         """Replace the watched critical speeds (list of rotor_model.results.CriticalSpeed)."""
         default = self.config.default_margin_pct
-        self._bands = [_CriticalBand(c, c.required_margin_pct if c.required_margin_pct > 0
-                                     else default) for c in critical_speeds]
-        self._stays = {}
+        self._bands = [CriticalBand(c, c.required_margin_pct if c.required_margin_pct > 0
+                                    else default) for c in critical_speeds]
+        self._clear_stays()
         self._order = sorted(range(len(self._bands)), key=lambda i: self._bands[i].critical.rpm)
         self._sorted_rpm = [self._bands[i].critical.rpm for i in self._order]
         # A band can only be entered within this fraction of the speed (largest margin).
         self._reach = max((b.margin_pct for b in self._bands), default=0.0) / 100.0 + 1e-9
+        self._edges = band_edges(self._bands, self.config.hysteresis_pct)
+        self._settled = False
 
     @property
     def passing(self) -> bool:
@@ -183,7 +171,7 @@ class CriticalSpeedMonitor:
             if rate > self.config.max_acceleration_rpm_s:
                 self.implausible += 1
                 return events
-        was_stale, before = self._stale, self.level
+        was_stale = self._stale
         self._stale = False
         if was_stale:
             self.rate.reset()
@@ -191,6 +179,11 @@ class CriticalSpeedMonitor:
         cfg = self.config
         # One rate for every band of this step; NaN (no rate yet) counts as steady: the safe side.
         steady = not abs(self.rate.rpm_s) >= cfg.steady_rate_rpm_s
+        if not was_stale and self._settled and self._quiet_step(stamp_ns, rpm, steady):
+            self._last_ns, self._last_rpm = stamp_ns, rpm
+            return events
+        before = STALE if was_stale else self.level
+        self._add_pending_steady()
         last_rpm = self._last_rpm
         for i in self._candidates(rpm, was_stale):
             band = self._bands[i]
@@ -214,9 +207,56 @@ class CriticalSpeedMonitor:
             else:
                 events.extend(self._leaving(i, stay, stamp_ns, rpm, offset_pct))
         self._last_ns, self._last_rpm = stamp_ns, rpm
+        self._settled = True
         if self.level != before:
             events.append(self._level_event(stamp_ns))
         return events
+
+    def _quiet_step(self, stamp_ns: int, rpm: float, steady: bool) -> bool:
+        """
+        Take a step that changes no band's state; return False (nothing done) for a full step.
+
+        The common step at 100 Hz: no edge (:func:`band_edges`) lies between
+        the last speed and ``rpm``, so no band is entered, left or passed and
+        every stay keeps its side of margin + hysteresis. Each stay inside
+        gains the step as quasi-steady time, as in the full step, kept in
+        ``_pending_steady_ns`` for all of them until the next full step or
+        status. A stay due to trip or to end its off delay needs the full step.
+        """
+        edges, last_ns, last_rpm = self._edges, self._last_ns, self._last_rpm
+        low, high = (last_rpm, rpm) if last_rpm <= rpm else (rpm, last_rpm)
+        if edges is None or last_ns is None or not (low > 0.0 and high < math.inf) or \
+                bisect.bisect_left(edges, low * (1.0 - EDGE_SLACK)) != \
+                bisect.bisect_right(edges, high * (1.0 + EDGE_SLACK)):
+            return False
+        limits = self._limits
+        if limits is None:
+            limits = self._limits = QuietLimits.of(self._stays.values())
+        pending = self._pending_steady_ns + (stamp_ns - last_ns if steady else 0)
+        if limits.most_steady_ns is not None and (
+                limits.most_steady_ns + pending >= self._dwell_ns or
+                stamp_ns - limits.first_entry_ns >= self._max_inside_ns):
+            return False
+        if limits.first_outside_ns is not None and \
+                not stamp_ns - limits.first_outside_ns < self.config.off_delay_s * NS:
+            return False
+        self._pending_steady_ns = pending
+        return True
+
+    def _add_pending_steady(self) -> None:
+        """Add the quiet steps' quasi-steady time to each stay inside (before a stay is read)."""
+        if self._pending_steady_ns:
+            for stay in self._stays.values():
+                if stay.outside_since_ns is None:
+                    stay.steady_ns += self._pending_steady_ns
+            self._pending_steady_ns = 0
+        self._limits = None
+
+    def _clear_stays(self) -> None:
+        """Forget every stay (bands replaced, or the speed went STALE)."""
+        self._stays = {}
+        self._pending_steady_ns = 0
+        self._limits = None
 
     def _candidates(self, rpm: float, was_stale: bool) -> list[int]:
         """
@@ -249,10 +289,10 @@ class CriticalSpeedMonitor:
         # After a stale gap the side it came from is unknown.
         last_side = 1 if self._last_rpm > band.critical.rpm else -1
         entry_side = 0 if was_stale or math.isnan(self._last_rpm) else last_side
-        self._stays[index] = _Stay(entry_ns=stamp_ns, entry_rpm=rpm, entry_side=entry_side)
+        self._stays[index] = Stay(entry_ns=stamp_ns, entry_rpm=rpm, entry_side=entry_side)
         return []
 
-    def _trip(self, band: _CriticalBand, stay: _Stay, stamp_ns: int) -> AlarmEvent:
+    def _trip(self, band: CriticalBand, stay: Stay, stamp_ns: int) -> AlarmEvent:
         """Return the dwell event of ``band`` (quasi-steady or whole time inside)."""
         cfg = self.config
         stay.tripped = True
@@ -266,7 +306,7 @@ class CriticalSpeedMonitor:
                            f'{band.label()} for {(stamp_ns - stay.entry_ns) / NS:.1f} s '
                            f'(max_inside_time_s {cfg.max_inside_time_s:g} s)')
 
-    def _leaving(self, index: int, stay: _Stay, stamp_ns: int, rpm: float,
+    def _leaving(self, index: int, stay: Stay, stamp_ns: int, rpm: float,
                  offset_pct: float) -> list[AlarmEvent]:
         """Step band ``index`` beyond margin + hysteresis: exit after ``off_delay_s``."""
         band, cfg = self._bands[index], self.config
@@ -308,13 +348,14 @@ class CriticalSpeedMonitor:
         if now_ns - self._last_ns <= self.config.stale_timeout_s * NS:
             return []
         self._stale = True
-        self._stays.clear()
+        self._clear_stays()
         self.rate.reset()
         return [AlarmEvent(now_ns, self.SOURCE, STALE, 'level',
                            f'no speed for {(now_ns - self._last_ns) / NS:.1f} s')]
 
     def status(self) -> AlarmStatus:
         """Return the 'critical_speed' AlarmStatus (worst band named in the message)."""
+        self._add_pending_steady()
         rpm = self._last_rpm
         values = {'speed_rpm': fmt(rpm), 'speed_hz': fmt(rpm / 60.0, 2),
                   'speed_rate_rpm_s': fmt(self.rate.rpm_s),

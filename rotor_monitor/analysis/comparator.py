@@ -53,6 +53,7 @@ from rotor_monitor.analysis.shaft_angle import ShaftAngle
 from rotor_monitor.ingest.stamp_window import StampWindow, StampWindowConfig
 from rotor_monitor.records import (
     AlarmEvent,
+    AlarmLevel,
     AlarmStatus,
     LEVEL_NAMES,
     OverallLevel,
@@ -190,6 +191,9 @@ class Comparator:
         self._suspect_until: dict[str, int] = {}
         self._last_levels: dict[str, int] = {}
         self._last_pairs: list[tuple[str, int]] | None = None
+        # The critical-speed level and the health levels list of the last output (see _finish).
+        self._last_critical: AlarmLevel | None = None
+        self._last_health: list[tuple[str, AlarmLevel]] | None = None
         self.speed_rpm = math.nan
         self.blocks_processed = 0
         self.samples_processed = 0
@@ -232,7 +236,7 @@ class Comparator:
         self.speed_rpm = rpm
         if events:
             out.events.extend(e for e in events if e.kind != 'level')
-        return self._finish(out)
+        return self._finish(out, speed_only=True)
 
     def on_vibration(self, block: VibrationBlock) -> ComparatorOutput:
         """Feed one VibrationBlock; return events, spectra, overall levels, orders, peaks."""
@@ -271,7 +275,7 @@ class Comparator:
         self.stamps.tick(now_ns)
         out = ComparatorOutput()
         out.events.extend(e for e in self.critical.tick(now_ns) if e.kind != 'level')
-        return self._finish(out, now_ns)
+        return self._finish(out, now_ns, speed_only=True)
 
     # -- analysis ---------------------------------------------------------
     def _start_stream(self, block: VibrationBlock) -> StreamingSpectrum:
@@ -375,12 +379,18 @@ class Comparator:
                               self._orders() * rpm / 60.0, band)
 
     # -- outputs ----------------------------------------------------------
-    def _sources(self) -> list[tuple[str, int]]:
-        """Return [(source, level)] of every alarm source in statuses() order, no formatting."""
-        pairs: list[tuple[str, int]] = [(self.critical.SOURCE, self.critical.level)]
+    def _sources(self, critical: AlarmLevel,
+                 health: list[tuple[str, AlarmLevel]]) -> list[tuple[str, int]]:
+        """
+        Return [(source, level)] of every alarm source in statuses() order, no formatting.
+
+        ``critical`` the critical-speed level, ``health`` the sensor-health
+        (source, level) pairs, as :meth:`_finish` read them.
+        """
+        pairs: list[tuple[str, int]] = [(self.critical.SOURCE, critical)]
         pairs += [(source, alarm.level) for source, alarm in self._level_alarms]
         pairs.append((self.drift.SOURCE, self.drift.level))
-        pairs += self.health.levels(self.channels)
+        pairs += health
         return pairs
 
     def _status(self, source: str) -> AlarmStatus:
@@ -404,15 +414,24 @@ class Comparator:
         self.first_out.update(statuses)
         return self.first_out.mark(statuses)
 
-    def _finish(self, out: ComparatorOutput, stamp_ns: Optional[int] = None) -> ComparatorOutput:
+    def _finish(self, out: ComparatorOutput, stamp_ns: Optional[int] = None, *,
+                speed_only: bool = False) -> ComparatorOutput:
         """
         Add level-change events since the last call and log every event.
 
         Only the levels are compared on every call; a status (with its
         operator text) is formatted only for a source whose level changed.
+        ``speed_only`` after a speed sample or a clock tick: the vibration
+        levels and the drift change only in on_vibration and on_prediction,
+        whose outputs compare every source, so every source is compared only
+        when the critical-speed level or the sensor-health levels (the kept
+        list, the same object while no level can have changed) are new.
         """
-        pairs = self._sources()
-        if pairs != self._last_pairs:
+        critical, health = self.critical.level, self.health.levels(self.channels)
+        pairs = None if speed_only and critical == self._last_critical and \
+            health is self._last_health else self._sources(critical, health)
+        self._last_critical, self._last_health = critical, health
+        if pairs is not None and pairs != self._last_pairs:
             self._last_pairs = pairs
             self.first_out.update_levels(pairs)
             if stamp_ns is None:

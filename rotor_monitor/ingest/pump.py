@@ -135,16 +135,20 @@ class IngestPump:
         self.last_item_wall = time.monotonic()
         if self.on_time is not None:
             self.on_time(self.source.time_ns)
-        if isinstance(item, can.Message):
-            records = self.assembler.feed(item)
+        # A decoded record goes straight on (a 100 Hz tach: no list, no second dispatch).
+        if type(item) is SpeedSample:
+            self.assembler.counters.speed_samples += 1
+            self.records += 1
+            self.on_speed(item)
+        elif isinstance(item, can.Message):
+            self._publish(self.assembler.feed(item))
         else:
-            records = [item]
             counters = self.assembler.counters
             if isinstance(item, VibrationBlock):
                 counters.blocks += 1
             else:
                 counters.speed_samples += 1
-        self._publish(records)
+            self._publish([item])
 
     def _publish(self, records):
         for record in records:

@@ -66,6 +66,11 @@ class StampWindow:
     last_ns: int | None = None
     _candidate_ns: int | None = None
     _run: int = 0
+    _window_ns: int = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        """Take the window (ns) once: every record is checked against it."""
+        self._window_ns = int(self.config.window_s * NS)
 
     def tick(self, clock_ns: int) -> None:
         """Set the clock (ns); 0 or less means no clock yet (sim time before /clock)."""
@@ -82,9 +87,9 @@ class StampWindow:
         """Return '' if ``stamp_ns`` is plausible (and remember it), else the rejection kind."""
         stamp_ns = int(stamp_ns)
         reference = self.reference_ns()
-        window_ns = int(self.config.window_s * NS)
+        window_ns = self._window_ns
         deviation = 0 if reference is None else stamp_ns - reference
-        if abs(deviation) <= window_ns:
+        if -window_ns <= deviation <= window_ns:
             self._accept(stamp_ns)
             return ''
         counts = self.counts.setdefault(topic, dict.fromkeys(KINDS, 0))
@@ -105,7 +110,9 @@ class StampWindow:
 
     def _accept(self, stamp_ns: int) -> None:
         self._candidate_ns, self._run = None, 0
-        self.last_ns = stamp_ns if self.last_ns is None else max(self.last_ns, stamp_ns)
+        last = self.last_ns
+        if last is None or stamp_ns > last:
+            self.last_ns = stamp_ns
 
     def describe(self, kind: str, topic: str, stamp_ns: int) -> str:
         """Return the one-line reason of a rejection: topic, stamp, reference time, window."""
