@@ -6,9 +6,11 @@ Two measurements, each against a baseline measured in the same run:
 * the full ``rotor-monitor replay`` work (replay with ``replay.rrd``, then
   ``report.html`` and ``summary.json``) on the 10-minute synthetic run-up
   bag of ``bench/replay_speed.py``, as a multiple of real time (target >=
-  100x), in a fresh process each; baselines: the same with the time series
-  logged one call per value (``RERUN_COLUMN_ROWS = 0``, the former
-  dashboard path) and without any .rrd;
+  100x), in a fresh process each, with the rig's prediction already in the
+  on-disk prediction cache (every bag of a rig after its first, what a
+  campaign pays) and with an empty cache (the first bag after a config
+  change: the Campbell solve included); baseline: the same without any
+  .rrd;
 * a campaign of ``--bags`` synthetic bags (``--bag-seconds`` each,
   different seeds) through ``rotor_monitor.campaign.runner.campaign_replay`` with
   2 local workers against 1 worker (target >= 1.7x the one-worker
@@ -34,29 +36,29 @@ sys.path.insert(0, os.path.join(ROOT, 'bench'))
 
 from replay_speed import CONFIG, write_bag  # noqa: E402
 
-FULL_MODES = ('rrd_columns', 'rrd_per_value', 'no_rrd')
+# (mode, prediction cache): the cold run first, it fills the cache the others read.
+FULL_MODES = (('rrd_cold', 'empty'), ('rrd_columns', 'warm'), ('no_rrd', 'warm'))
 
 
 def child(bag, mode, outdir):
     """Replay ``bag`` with the report in this process as ``mode``; print one JSON line."""
-    from rotor_monitor.offline import alarm_replay
     from rotor_monitor.offline.replay import replay, ReplaySettings
     from rotor_monitor.offline.report import write_report
-    if mode == 'rrd_per_value':
-        alarm_replay.RERUN_COLUMN_ROWS = 0
     start = time.perf_counter()
     rrd = '' if mode == 'no_rrd' else os.path.join(outdir, 'replay.rrd')
     result = replay(bag, CONFIG, ReplaySettings(progress=False, rerun_path=rrd))
     replayed = time.perf_counter() - start
     write_report(result, outdir)
     print(json.dumps({'wall_s': time.perf_counter() - start, 'replay_s': replayed,
-                      'data_s': result.duration_s}))
+                      'data_s': result.duration_s,
+                      'prediction': result.counters['prediction']['source']}))
 
 
-def run_child(bag, mode, outdir):
-    """Run :func:`child` in a fresh interpreter; return its JSON result."""
+def run_child(bag, mode, outdir, cache_dir):
+    """Run :func:`child` in a fresh interpreter with ``cache_dir``; return its JSON result."""
+    env = dict(os.environ, ROTOR_MONITOR_CACHE_DIR=cache_dir)
     out = subprocess.run([sys.executable, os.path.abspath(__file__), '--child', mode, bag,
-                          outdir], check=True, capture_output=True, text=True)
+                          outdir], check=True, capture_output=True, text=True, env=env)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -79,20 +81,26 @@ def full_replay(workdir, minutes):
     bag = os.path.join(workdir, f'runup_{minutes:g}min')
     if not os.path.exists(bag):
         write_bag(bag, minutes)
-    full = {mode: run_child(bag, mode, os.path.join(workdir, f'full_{mode}'))
-            for mode in FULL_MODES}
+    cache_dir = os.path.join(workdir, 'prediction_cache')
+    shutil.rmtree(cache_dir, ignore_errors=True)
+    full = {mode: run_child(bag, mode, os.path.join(workdir, f'full_{mode}'), cache_dir)
+            for mode, _ in FULL_MODES}
     full_load = os.getloadavg()[0]
+    for mode, cache in FULL_MODES:
+        wanted = 'solved' if cache == 'empty' else 'cache'
+        assert full[mode]['prediction'] == wanted, (mode, full[mode]['prediction'])
     data_s = full['rrd_columns']['data_s']
     factor = {mode: data_s / r['wall_s'] for mode, r in full.items()}
+    warm, cold = full['rrd_columns'], full['rrd_cold']
     print(f'full replay with replay.rrd + report.html, {minutes:g} min bag: '
-          f'{full["rrd_columns"]["wall_s"]:.1f} s = {factor["rrd_columns"]:.1f}x real time '
-          f'(target >= 100x; replay {full["rrd_columns"]["replay_s"]:.1f} s, report '
-          f'{full["rrd_columns"]["wall_s"] - full["rrd_columns"]["replay_s"]:.1f} s; '
-          f'load average {full_load:.1f} on {os.cpu_count()} CPUs)')
-    print(f'  baselines: one log call per value {factor["rrd_per_value"]:.1f}x '
-          f'(columns / per value {factor["rrd_columns"] / factor["rrd_per_value"]:.2f}); '
-          f'no .rrd {factor["no_rrd"]:.1f}x (.rrd cost '
-          f'{full["rrd_columns"]["wall_s"] - full["no_rrd"]["wall_s"]:+.1f} s)')
+          f'{warm["wall_s"]:.1f} s = {factor["rrd_columns"]:.1f}x real time with the rig\'s '
+          f'prediction cached (target >= 100x; replay {warm["replay_s"]:.1f} s, report '
+          f'{warm["wall_s"] - warm["replay_s"]:.1f} s; load average {full_load:.1f} on '
+          f'{os.cpu_count()} CPUs)')
+    print(f'  first bag of a rig (empty prediction cache, Campbell solved): '
+          f'{cold["wall_s"]:.1f} s = {factor["rrd_cold"]:.1f}x; baseline without .rrd '
+          f'{factor["no_rrd"]:.1f}x (.rrd cost '
+          f'{warm["wall_s"] - full["no_rrd"]["wall_s"]:+.1f} s)')
 
 
 def main():
@@ -111,6 +119,8 @@ def main():
         child(args.child[1], args.child[0], args.child[2])
         return 0
     workdir = args.keep or tempfile.mkdtemp(prefix='campaign_bench_')
+    # The bench's own prediction cache (never the user's); both campaign runs find it warm.
+    os.environ['ROTOR_MONITOR_CACHE_DIR'] = os.path.join(workdir, 'prediction_cache')
     if not args.campaign_only:
         full_replay(workdir, args.minutes)
     bags = []
@@ -119,6 +129,9 @@ def main():
         if not os.path.exists(path):
             write_bag(path, args.bag_seconds / 60.0, seed=100 + i)
         bags.append(path)
+    from rotor_model.config import load_config
+    from rotor_monitor.offline.replay import prediction_for, ReplaySettings
+    prediction_for(load_config(CONFIG), ReplaySettings().n_modes)
     one, one_wall = campaign_throughput(bags, 1, workdir)
     two, two_wall = campaign_throughput(bags, 2, workdir)
     print(f'campaign of {args.bags} bags x {args.bag_seconds:g} s: 1 worker {one_wall:.1f} s '
