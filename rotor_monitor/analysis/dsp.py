@@ -232,17 +232,37 @@ def pick_peaks(freqs_hz: np.ndarray, spectrum: np.ndarray, count: int = 8,
     # The band only: what lies beyond it is not watched, and the search costs per bin.
     first = max(int(freqs_hz.searchsorted(lo, side='left')) - 1, 0)
     last = min(int(freqs_hz.searchsorted(hi, side='right')) + 1, spectrum.size)
-    level = 10.0 * np.log10(np.maximum(spectrum[first:last], TINY))
-    idx, props = signal.find_peaks(level, prominence=prominence_db)
+    level = np.log10(np.maximum(spectrum[first:last], TINY))
+    level *= 10.0
+    idx, prominence = _prominent_peaks(level, prominence_db)
     freqs = freqs_hz[first:last]
     idx_keep = (freqs[idx] >= lo) & (freqs[idx] <= hi)
-    idx, prominence = idx[idx_keep], props['prominences'][idx_keep]
+    idx, prominence = idx[idx_keep], prominence[idx_keep]
     idx = idx[np.argsort(prominence)[::-1][:count]]
     left, mid, right = level[idx - 1], level[idx], level[idx + 1]
     denom = left - 2 * mid + right
     shift = np.where(denom < 0, 0.5 * (left - right) / np.where(denom < 0, denom, -1.0), 0.0)
     df = freqs_hz[1] - freqs_hz[0]
     return freqs[idx] + shift * df, spectrum[first:last][idx]
+
+
+def _prominent_peaks(level: np.ndarray, prominence: float) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return (index, prominence) of the peaks of ``level`` (n,) at least ``prominence`` high.
+
+    As ``scipy.signal.find_peaks(level, prominence=prominence)``: without
+    plateaus (equal neighbours, which find_peaks resolves to their middle)
+    a peak is a sample above both neighbours, found in one vectorised
+    comparison instead of find_peaks' argument handling.
+    """
+    if level.size < 3 or np.any(level[1:] == level[:-1]):
+        idx, props = signal.find_peaks(level, prominence=prominence)
+        return idx, props['prominences']
+    inner = level[1:-1]
+    idx = np.flatnonzero((inner > level[:-2]) & (inner > level[2:])) + 1
+    heights = signal.peak_prominences(level, idx)[0]
+    keep = heights >= prominence
+    return idx[keep], heights[keep]
 
 
 @dataclass

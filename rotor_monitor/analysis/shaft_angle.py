@@ -92,8 +92,8 @@ class ShaftAngle:
                 angle = position + TWO_PI * round((angle - position) / TWO_PI)
         i = self.size
         self.t[i], self.omega[i], self.angle[i] = stamp_ns, omega, angle
-        # Read back: the stored (int64, float64) values are what angle_at uses.
-        self._last = (int(self.t[i]), float(self.omega[i]), float(self.angle[i]))
+        # As stored (int64, float64): the numbers angle_at uses, without reading them back.
+        self._last = (int(stamp_ns), float(omega), float(angle))
         self.size += 1
         return restarted
 
@@ -201,7 +201,13 @@ class ShaftAngle:
 
     def omega_at(self, times_ns: np.ndarray) -> np.ndarray:
         """Return the shaft speed (rad/s) at ``times_ns``, linear between samples."""
-        return np.interp(times_ns, self.t[:self.size], self.omega[:self.size])
+        t, w = self.t[:self.size], self.omega[:self.size]
+        if np.ndim(times_ns) == 0:
+            # One time (a segment's stamp): np.interp on the samples around it, the same
+            # number (np.interp compares in float: slack for the rounding of int64 stamps).
+            k = int(np.searchsorted(t, times_ns, side='right'))
+            t, w = t[max(k - 3, 0):k + 3], w[max(k - 3, 0):k + 3]
+        return np.interp(times_ns, t, w)
 
 
 def _horner(s: np.ndarray, c0: np.ndarray, c1: np.ndarray, c2: np.ndarray,

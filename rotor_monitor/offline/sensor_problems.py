@@ -39,6 +39,8 @@ class SensorProblems:
             counters = self.health.counters(name)
             counts = [counters[k] for k in HEALTH_KEYS]
             before = self._seen.get(name, [0] * len(HEALTH_KEYS))
+            if counts == before:  # the usual block: no new problem
+                continue
             for kind, now, was in zip(HEALTH_KEYS, counts, before):
                 if now > was:
                     problems = self.by_channel.setdefault(name, {})

@@ -153,8 +153,10 @@ class Cascade:
             keep = frame.freqs_hz <= self.peak_edges_hz[-1]
             self.freqs_hz = frame.freqs_hz[keep]
             self.channels = tuple(channels)
-            self.amplitude_sum = np.zeros((self.edges_rpm.size - 1, self.freqs_hz.size,
-                                           len(channels)))
+            # Channel-major in memory like a frame's amplitude (n_channels, n_freq): the sum
+            # of a frame runs over contiguous memory on both sides.
+            self.amplitude_sum = np.zeros((self.edges_rpm.size - 1, len(channels),
+                                           self.freqs_hz.size)).transpose(0, 2, 1)
             self.count = np.zeros(self.edges_rpm.size - 1, np.int64)
         if tuple(channels) != self.channels or frame.freqs_hz.size < self.freqs_hz.size or \
                 frame.freqs_hz[1] != self.freqs_hz[1]:
