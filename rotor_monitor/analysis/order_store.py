@@ -94,7 +94,9 @@ class OrderTrackStore:
             return
         names = self.channels if channels is None else tuple(channels)
         columns = [(k, self.channels.index(n)) for k, n in enumerate(names) if n in self.channels]
-        bins = np.array([self.bins.index(float(p.speed_rpm)) for p in points], np.int64)
+        speeds = [float(p.speed_rpm) for p in points]
+        index = self.bins.index
+        bins = np.array([index(rpm) for rpm in speeds], np.int64)
         inside = bins >= 0
         self.outside += int(np.count_nonzero(~inside))
         if not columns or not inside.any():
@@ -106,16 +108,16 @@ class OrderTrackStore:
         d = np.array([DIRECTIONS.index(p.direction) for p in points])[:, None]
         i = bins[:, None]
         amplitude = np.where(keep[:, None, :],
-                             np.stack([p.amplitude[:, src] for p in points]), 0.0)
-        rpm = np.array([p.speed_rpm for p in points], np.float64)[:, None]
+                             np.stack([p.amplitude for p in points])[:, :, src], 0.0)
+        rpm = np.array(speeds, np.float64)[:, None]
         np.add.at(self.count, (d, i, dst[None, :]), keep.astype(np.int64))
         np.add.at(self.rpm_sum, (d, i, dst[None, :]), np.where(keep, rpm, 0.0))
-        index = (d[:, :, None], i[:, :, None], np.arange(self.orders.size)[None, :, None],
+        cells = (d[:, :, None], i[:, :, None], np.arange(self.orders.size)[None, :, None],
                  dst[None, None, :])
-        np.add.at(self.vector_sum, index, amplitude)
-        np.add.at(self.modulus_sum, index, np.abs(amplitude))
-        self.phase_references.update(p.phase_reference for k, p in enumerate(points)
-                                     if keep[k].any())
+        np.add.at(self.vector_sum, cells, amplitude)
+        np.add.at(self.modulus_sum, cells, np.abs(amplitude))
+        self.phase_references.update(points[int(k)].phase_reference
+                                     for k in np.flatnonzero(keep.any(axis=1)))
 
     def track(self, order: float, channel: str, directions: Iterable[str] = DIRECTIONS,
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

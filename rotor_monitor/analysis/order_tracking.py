@@ -163,27 +163,53 @@ class OrderTracker:
         self.counters = {'points': 0, 'spectra': 0, 'restarts': 0, 'dropped_samples': 0}
         self._rate_rpm_s = 0.0
         self._last_point: tuple[int, float] | None = None
+        # Sample time offsets (ns) of the current rate (Hz), built on first use.
+        self._offsets_ns: tuple[float, np.ndarray] | None = None
+        # The order amplitudes of a point window are linear in its angle bins: their matrix
+        # (real and imaginary part, (n_orders, width)) once, from the identity.
+        width = config.revolutions * config.samples_per_rev
+        self._window_rows = np.arange(width)[:, None]
+        projection = order_amplitudes(np.eye(width), config.samples_per_rev,
+                                      (np.arange(width) + 0.5) * (TWO_PI / config.samples_per_rev),
+                                      self.orders, config.window)
+        self._projection = (np.ascontiguousarray(projection.real),
+                            np.ascontiguousarray(projection.imag))
+        # Order axis of a spectrum (read-only, shared) and its box-car gain, from the first one.
+        self._spectrum_axis: tuple[np.ndarray, np.ndarray] | None = None
         self._restart_stream()
 
     # -- inputs -----------------------------------------------------------
     def on_speed(self, sample: SpeedSample) -> OrderTrackerOutput:
         """Feed one SpeedSample (reference shaft chosen by name)."""
-        names = tuple(sample.names)
-        ref = self.reference_shaft
-        if not names or (ref and ref not in names):
+        if not math.isfinite(self.record_speed(sample)):
             return OrderTrackerOutput()
-        i = names.index(ref) if ref else 0
-        omega = float(sample.velocity_rad_s[i])
-        if not math.isfinite(omega):
-            return OrderTrackerOutput()
-        position = math.nan if sample.position_rad is None else float(sample.position_rad[i])
-        if self.angle.append(int(sample.stamp_ns), omega, position):
-            self._restart_angle()
         # Resample in chunks, not per speed sample: the per-call cost dominates small chunks.
         if self._pending_n and (sample.stamp_ns - self._pending_start) * self.fs >= \
                 self.min_chunk * NS:
             return self._advance()
         return OrderTrackerOutput()
+
+    def record_speed(self, sample: SpeedSample) -> float:
+        """
+        Record one SpeedSample's reference shaft angle; return its speed (rad/s).
+
+        As :meth:`on_speed` without resampling (nothing to emit): what an
+        offline caller uses, whose vibration blocks resample what the speed
+        covers by then. NaN (nothing recorded) without the reference shaft,
+        the non-finite speed itself (nothing recorded) for one.
+        """
+        names = sample.names
+        ref = self.reference_shaft
+        if not names or (ref and ref not in names):
+            return math.nan
+        i = names.index(ref) if ref else 0
+        omega = float(sample.velocity_rad_s[i])
+        if not math.isfinite(omega):
+            return omega
+        position = math.nan if sample.position_rad is None else float(sample.position_rad[i])
+        if self.angle.append(int(sample.stamp_ns), omega, position):
+            self._restart_angle()
+        return omega
 
     def on_vibration(self, block: VibrationBlock) -> OrderTrackerOutput:
         """Feed one VibrationBlock; a gap or a channel/rate change restarts the stream."""
@@ -196,8 +222,10 @@ class OrderTracker:
             self._restart_stream()
         elif self._next_ns is not None and abs(block.stamp_ns - self._next_ns) > 1.5 * NS / fs:
             self._restart_stream()
-        samples = np.asarray(block.samples, dtype=np.float64)
-        samples = np.where(np.isfinite(samples), samples, 0.0)
+        samples = np.array(block.samples, dtype=np.float64)
+        bad = ~np.isfinite(samples)
+        if bad.any():
+            samples[bad] = 0.0
         if not self._pending_n:
             self._pending_start = int(block.stamp_ns)
         self._pending.append(samples)
@@ -237,7 +265,7 @@ class OrderTracker:
             return None
         dt = NS / self.fs
         start = self._pending_start
-        times = start + np.round(np.arange(self._pending_n) * dt).astype(np.int64)
+        times = start + self._sample_offsets(self._pending_n)
         data = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
         early = int(np.searchsorted(times, self.angle.start_ns, side='left'))
         covered = int(np.searchsorted(times, self.angle.end_ns, side='right'))
@@ -251,6 +279,15 @@ class OrderTracker:
         if covered <= early:
             return None
         return times[early:covered], data[early:covered]
+
+    def _sample_offsets(self, n):
+        """Return the times (ns, int64 (n,)) of n samples after the first at the current rate."""
+        offsets = self._offsets_ns
+        if offsets is None or offsets[0] != self.fs or offsets[1].size < n:
+            size = max(n, 2 * (offsets[1].size if offsets is not None else 0), 8192)
+            offsets = (self.fs, np.round(np.arange(size) * (NS / self.fs)).astype(np.int64))
+            self._offsets_ns = offsets
+        return offsets[1][:n]
 
     def _advance(self):
         """Resample what the speed covers, emit complete order points and spectra."""
@@ -328,25 +365,25 @@ class OrderTracker:
             out.points.extend(self._points(bins, bin_times, starts, width))
             point = int(starts[-1]) + hop
         width = cfg.spectrum_revolutions * spr
-        while spectrum + width <= bins.shape[0]:
-            out.spectra.append(self._spectrum(bins[spectrum:spectrum + width],
-                                              bin_times[spectrum:spectrum + width]))
-            spectrum += width
+        count = (bins.shape[0] - spectrum) // width
+        if count > 0:
+            end = spectrum + count * width
+            out.spectra.extend(self._spectra(bins[spectrum:end], bin_times[spectrum:end], count))
+            spectrum = end
         drop = min(point, spectrum)
         self._bins, self._bin_times = [bins[drop:]], [bin_times[drop:]]
         self._offsets = [point - drop, spectrum - drop]
         self._first_bin += drop
 
-    def _speed_of(self, bin_times):
-        """Mean speed (rpm) over angle bins whose upper edges are at ``bin_times`` (s)."""
-        return (bin_times.size - 1) / self.config.samples_per_rev / \
-            (bin_times[-1] - bin_times[0]) * 60.0
+    def _speeds(self, first, last, n):
+        """Return the mean speeds (rpm, (k,)) of windows of ``n`` bins, edges first..last (s)."""
+        return (n - 1) / self.config.samples_per_rev / (last - first) * 60.0
 
-    def _stamp(self, bin_times):
-        """Return the time (ns) of the middle of angle bins with upper edges at ``bin_times``."""
-        bin_s = (bin_times[-1] - bin_times[0]) / (bin_times.size - 1)
-        middle = 0.5 * (bin_times[0] + bin_times[-1] - bin_s)
-        return self._origin_ns + int(round(middle * 1e9))
+    def _stamps(self, first, last, n):
+        """Return the middle times (ns, int64 (k,)) of windows of ``n`` bins (as _speeds)."""
+        bin_s = (last - first) / (n - 1)
+        middle = 0.5 * (first + last - bin_s)
+        return self._origin_ns + np.rint(middle * 1e9).astype(np.int64)
 
     def _direction(self, stamp_ns, rpm):
         """Update the smoothed speed rate and return the running direction."""
@@ -382,29 +419,41 @@ class OrderTracker:
         """
         spr = self.config.samples_per_rev
         n_ch = bins.shape[1]
-        windows = np.lib.stride_tricks.sliding_window_view(bins, width, axis=0)[starts]
-        stacked = np.moveaxis(windows, 2, 0).reshape(width, starts.size * n_ch)
-        theta = (np.arange(width) + 0.5) * (TWO_PI / spr)
-        amps = order_amplitudes(stacked, spr, theta, self.orders, self.config.window)
+        real, imag = self._projection
+        # (width, n_windows, n_channels): one column per window and channel, one matrix product.
+        stacked = bins[starts + self._window_rows].reshape(width, starts.size * n_ch)
+        amps = np.empty((self.orders.size, stacked.shape[1]), np.complex128)
+        amps.real, amps.imag = real @ stacked, imag @ stacked
         amps = amps.reshape(self.orders.size, starts.size, n_ch)
         shift = np.exp(-1j * np.outer(self.orders, (self._first_bin + starts) * (TWO_PI / spr)))
         amps = amps * (shift / self.gain[:, None])[:, :, None]
-        points = []
-        for k, start in enumerate(starts):
-            times = bin_times[start:start + width]
-            stamp, rpm = self._stamp(times), self._speed_of(times)
-            points.append(OrderPoint(stamp, rpm, self._direction(stamp, rpm), self.orders,
-                                     amps[:, k, :], self.angle.phase_reference))
+        first, last = bin_times[starts], bin_times[starts + (width - 1)]
+        stamps = self._stamps(first, last, width).tolist()
+        speeds = self._speeds(first, last, width).tolist()
+        reference = self.angle.phase_reference
+        points = [OrderPoint(stamp, rpm, self._direction(stamp, rpm), self.orders,
+                             amps[:, k, :], reference)
+                  for k, (stamp, rpm) in enumerate(zip(stamps, speeds))]
         self.counters['points'] += len(points)
         return points
 
-    def _spectrum(self, bins, bin_times):
-        """Return the OrderSpectrum of ``spectrum_revolutions`` revolutions of angle bins."""
+    def _spectra(self, bins, bin_times, count):
+        """Return the OrderSpectra of ``count`` consecutive spectra's angle bins (in one FFT)."""
         spr = self.config.samples_per_rev
-        orders, amplitude, _ = segment_spectra(bins[None], spr, self.config.window)
-        keep = orders <= self.config.max_order
-        stamp = self._stamp(bin_times)
-        self.counters['spectra'] += 1
-        gain = boxcar_gain(orders[keep], spr)[:, None]
-        return OrderSpectrum(stamp, self._speed_of(bin_times), self._running(), orders[keep],
-                             amplitude[0][keep] / gain)
+        width = bins.shape[0] // count
+        orders, amplitude, _ = segment_spectra(bins.reshape(count, width, bins.shape[1]), spr,
+                                               self.config.window)
+        if self._spectrum_axis is None:
+            kept = int(np.count_nonzero(orders <= self.config.max_order))
+            axis = orders[:kept].copy()
+            axis.setflags(write=False)  # shared by every OrderSpectrum
+            self._spectrum_axis = (axis, boxcar_gain(axis, spr)[:, None])
+        axis, gain = self._spectrum_axis
+        amplitude = amplitude[:, :axis.size] / gain
+        edges = bin_times.reshape(count, width)
+        stamps = self._stamps(edges[:, 0], edges[:, -1], width).tolist()
+        speeds = self._speeds(edges[:, 0], edges[:, -1], width).tolist()
+        direction = self._running()
+        self.counters['spectra'] += count
+        return [OrderSpectrum(stamp, rpm, direction, axis, amplitude[k])
+                for k, (stamp, rpm) in enumerate(zip(stamps, speeds))]

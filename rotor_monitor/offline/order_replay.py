@@ -16,12 +16,12 @@ from typing import Optional
 
 import numpy as np
 from rotor_model.errors import RotorModelError
-from rotor_model.units import NS
+from rotor_model.units import NS, RPM_PER_RAD_S
 from rotor_monitor.alarms import SensorHealthMonitor
 from rotor_monitor.analysis.order_store import OrderSpectrumStore, OrderTrackStore, SpeedBins
-from rotor_monitor.analysis.order_tracking import OrderTracker
+from rotor_monitor.analysis.order_tracking import OrderPoint, OrderTracker
 from rotor_monitor.ingest.can_codec import RigCodec
-from rotor_monitor.offline.gate import InputGate, reference_rpm
+from rotor_monitor.offline.gate import InputGate
 from rotor_monitor.offline.reading import recording_pump, RecordingOpener
 from rotor_monitor.offline.sensor_problems import SensorProblems
 from rotor_monitor.offline.series import DecimatedSeries
@@ -30,6 +30,8 @@ from rotor_monitor.records import Prediction, SpeedSample, VibrationBlock
 
 # Reference speeds buffered before they are binned in one go (np.bincount).
 SPEED_BATCH = 4096
+# Order points buffered before they are added to the store in one go (np.add.at).
+POINT_BATCH = 512
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -62,6 +64,39 @@ class _SpeedRows:
     tail: Optional[tuple[int, float]] = None
 
 
+class _PointRows:
+    """
+    Order points not yet in the store: added POINT_BATCH at a time, in their order.
+
+    OrderTrackStore.add_points accumulates point after point, so a batch
+    gives the sums of one call per block; ``valid`` rows as it takes them.
+    """
+
+    def __init__(self) -> None:
+        """Start empty."""
+        self.points: list[OrderPoint] = []
+        self.valid: list[np.ndarray] = []
+        self.channels: tuple[str, ...] = ()
+
+    def add(self, points: list[OrderPoint], channels: tuple[str, ...],
+            valid: Optional[np.ndarray], store: OrderTrackStore) -> None:
+        """Queue ``points`` of ``channels`` (``valid`` (n_points, n_channels) or None)."""
+        if channels != self.channels:
+            self.flush(store)
+            self.channels = channels
+        self.points.extend(points)
+        self.valid.append(valid if valid is not None else np.ones((len(points), len(channels)),
+                                                                  bool))
+        if len(self.points) >= POINT_BATCH:
+            self.flush(store)
+
+    def flush(self, store: OrderTrackStore) -> None:
+        """Add the queued points to ``store``."""
+        if self.points:
+            store.add_points(self.points, self.channels, np.concatenate(self.valid))
+        self.points, self.valid = [], []
+
+
 class OrderReplay:
     """
     Shaft-angle order tracking and speed statistics of a replay.
@@ -74,12 +109,8 @@ class OrderReplay:
     def __init__(self, prediction: Prediction, settings: ReplaySettings):
         """Track the orders of ``prediction`` and ``settings`` (:func:`tracked_orders`)."""
         cfg = settings.comparator
-        self.reference_shaft = cfg.reference_shaft
         self.orders = tracked_orders(prediction, settings)
         self.tracker = OrderTracker(self.orders, settings.order_tracking, cfg.reference_shaft)
-        # Offline no latency to keep: only vibration blocks resample (what the speed covers
-        # by then), never a speed sample; far fewer calls, each of mostly fixed cost.
-        self.tracker.min_chunk = math.inf  # type: ignore[assignment]  # a count, or inf: never
         top = top_rpm(prediction)
         self.max_rpm = settings.max_speed_factor * top
         self.speed_bins = SpeedBins(settings.order_tracking.min_speed_rpm, 1.5 * top,
@@ -95,15 +126,18 @@ class OrderReplay:
         self._stale_ns = cfg.critical.stale_timeout_s * NS
         self._speed_range = (math.inf, -math.inf)
         self._rows = _SpeedRows([], [])
+        self._points = _PointRows()
 
     def on_speed(self, sample: SpeedSample) -> None:
         """Feed one SpeedSample to the order tracker and the speed statistics."""
-        self.tracker.on_speed(sample)  # records the angle (min_chunk = inf: no points here)
-        rpm = reference_rpm(sample, self.reference_shaft)
-        if math.isfinite(rpm):
-            self._rows.stamps_ns.append(sample.stamp_ns)
-            self._rows.rpm.append(rpm)
-            if len(self._rows.stamps_ns) >= SPEED_BATCH:
+        # Offline no latency to keep: only vibration blocks resample (what the speed covers
+        # by then), never a speed sample; far fewer calls, each of mostly fixed cost.
+        omega = self.tracker.record_speed(sample)
+        if math.isfinite(omega):
+            rows = self._rows
+            rows.stamps_ns.append(sample.stamp_ns)
+            rows.rpm.append(omega * RPM_PER_RAD_S)
+            if len(rows.stamps_ns) >= SPEED_BATCH:
                 self._flush_speed()
 
     def _flush_speed(self) -> None:
@@ -137,13 +171,14 @@ class OrderReplay:
         if tuple(block.channels) != self.channels:
             self.channels = tuple(dict.fromkeys(self.channels + tuple(block.channels)))
             if self.order_map is None:
+                self._points.flush(self.store)
                 self.store = OrderTrackStore(self.orders, self.channels, self.speed_bins)
                 self.order_map = OrderSpectrumStore(self.channels, self.map_bins)
         tracked = self.tracker.on_vibration(block)
         if tracked.points:
             valid = None if not self.problems.by_channel else np.array(
                 [self.problems.valid(point, self.tracker.channels) for point in tracked.points])
-            self.store.add_points(tracked.points, self.tracker.channels, valid)
+            self._points.add(tracked.points, self.tracker.channels, valid, self.store)
         if self.order_map is not None:
             for spectrum in tracked.spectra:
                 self.order_map.add(spectrum, self.tracker.channels)
@@ -151,6 +186,7 @@ class OrderReplay:
     def part(self) -> OrderPart:
         """Return the OrderPart found so far."""
         self._flush_speed()
+        self._points.flush(self.store)
         seen = math.isfinite(self._speed_range[0])
         return OrderPart(store=self.store, order_map=self.order_map, speed_bins=self.speed_bins,
                          time_at_speed_s=self.time_at_speed, speed=self.speed,
