@@ -87,7 +87,8 @@ def write_report(result: 'ReplayResult', outdir: str | os.PathLike) -> dict:
     left_out = [key for key, fig in figures.items() if fig is None]
     if left_out:
         logger.info('report %s: no data for the figure(s) %s', outdir, ', '.join(left_out))
-    pngs = {key: None if fig is None else png_base64(fig) for key, fig in figures.items()}
+    pngs = {key: None if fig is None else png_base64(fig, crop=False)
+            for key, fig in figures.items()}
     with open(os.path.join(outdir, 'report.html'), 'w') as stream:
         stream.write(render_html(doc, pngs))
     return doc

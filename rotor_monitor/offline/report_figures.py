@@ -3,8 +3,10 @@ The report's line plots: speed and alarm timeline, Bode and polar plots; PNG enc
 
 Each function draws a :class:`matplotlib.figure.Figure` (no pyplot, no
 backend switch: the library works in any process and leaves the user's
-backend alone) or returns None when the run has no data for it;
-:func:`png_base64` turns a figure into the base64 PNG the HTML page embeds.
+backend alone) in the fixed layout of
+:mod:`~rotor_monitor.offline.report_layout`, or returns None when the run has
+no data for it; :func:`png_base64` turns a figure into the base64 PNG the HTML
+page embeds.
 
 * speed against run time with the operating range and only the critical
   speeds the run approached (API 684 margin shaded for those that matter to
@@ -19,14 +21,26 @@ import math
 from typing import TYPE_CHECKING
 
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter
+from matplotlib.ticker import FuncFormatter, LogFormatter
+from matplotlib.transforms import offset_copy
 import numpy as np
+from PIL import Image
 from rotor_model.results import CriticalSpeed
 from rotor_monitor.analysis.order_store import displacement_amplitude
 from rotor_monitor.analysis.order_tracking import DIRECTIONS
 from rotor_monitor.analysis.resonance import ResonanceConfig
 from rotor_monitor.offline.report_coverage import run_clock, run_seconds
+from rotor_monitor.offline.report_layout import (
+    DPI,
+    envelope,
+    inch_margins,
+    legend_width_in,
+    pixel_columns,
+    report_figure,
+    text_width_in,
+)
 from rotor_monitor.offline.report_speed_maps import data_rpm
 from rotor_monitor.offline.report_summary import margin_band_rpm
 
@@ -39,13 +53,45 @@ PASS_STYLE = {'run-up': '-', 'coast-down': '--', 'steady': ':'}
 # Polar plot: points below this fraction of the loudest sensor's peak displacement are not
 # drawn (their phase is noise, a quiet sensor's curve is a tangle).
 POLAR_FLOOR = 0.1
+# zlib level of the PNGs: 1 is 2x faster than the default 6 and, on the report's flat-coloured
+# plots and noisy images, costs about a tenth more bytes.
+PNG_COMPRESS_LEVEL = 1
 
 
-def png_base64(fig: Figure, dpi: int = 90) -> str:
-    """Return a figure as a base64 PNG string (cropped to its content, ``dpi`` dots per inch)."""
+def png_base64(fig: Figure, dpi: int = DPI, crop: bool = True) -> str:
+    """
+    Return a figure as a base64 PNG string at ``dpi`` dots per inch.
+
+    ``crop``: cropped to its content (``bbox_inches='tight'``: one more draw);
+    False for a figure laid out to its size (:mod:`report_layout`), drawn once
+    and stored as RGB (no alpha: the figures are opaque).
+    """
     buffer = io.BytesIO()
-    fig.savefig(buffer, format='png', dpi=dpi, bbox_inches='tight')
+    if crop:
+        fig.savefig(buffer, format='png', dpi=dpi, bbox_inches='tight',
+                    pil_kwargs={'compress_level': PNG_COMPRESS_LEVEL})
+    else:
+        canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+        if fig.dpi != dpi:
+            fig.set_dpi(dpi)
+        canvas.draw()
+        rgba = Image.frombuffer('RGBA', canvas.get_width_height(physical=True),
+                                canvas.buffer_rgba(), 'raw', 'RGBA', 0, 1)
+        rgba.convert('RGB').save(buffer, format='png', compress_level=PNG_COMPRESS_LEVEL)
     return base64.b64encode(buffer.getvalue()).decode('ascii')
+
+
+class PlainLogFormatter(LogFormatter):
+    """
+    The ticks a log axis labels by default, in plain numbers (0.1, 1, 10, 20).
+
+    matplotlib's default writes 10^n in mathtext, whose parser costs about half
+    a second to build in every process that draws one.
+    """
+
+    def __call__(self, x: float, pos: int | None = None) -> str:
+        """Return the label of the tick at ``x`` ('' where the default leaves it out)."""
+        return f'{x:g}' if super().__call__(x, pos) else ''
 
 
 def _run_time_axis(ax: Axes) -> None:
@@ -72,11 +118,16 @@ def speed_alarm_figure(result: 'ReplayResult') -> Figure:
     """Return speed against run time with the criticals it approached, and the alarm timeline."""
     t_ns, rpm = result.speed.rows()
     sources = sorted({e.source for e in result.events})
-    fig = Figure(figsize=(12, 5 + 0.25 * len(sources)))
+    fig = report_figure(14.4, 4.4 + 0.24 * len(sources))
+    # left: the alarm sources' names (7 pt) or the speed axis' ticks and label
+    margins = {'left': max(0.85, text_width_in(fig, sources, 7) + 0.2), 'right': 0.2,
+               'top': 0.4, 'bottom': 0.6, 'hgap': 0.5}
+    fig.subplots_adjust(**inch_margins(fig, 2, 1, **margins))
     ax, ax2 = fig.subplots(2, 1, sharex=True,
                            gridspec_kw={'height_ratios': [3, 1 + 0.15 * len(sources)]})
     t = run_seconds(result, t_ns) if t_ns.size else np.zeros(0)
-    ax.plot(t, rpm[:, 0] if rpm.size else [], color='k', lw=1.2, label='reference speed')
+    t, speed = envelope(t, rpm[:, 0] if rpm.size else np.zeros(0), pixel_columns(ax))
+    ax.plot(t, speed, color='k', lw=1.2, label='reference speed')
     low, high = data_rpm(result)
     low = 0.0 if low < 0.5 * high else low
     op_min, op_max = result.prediction.campbell.operating_range_rpm
@@ -96,7 +147,8 @@ def speed_alarm_figure(result: 'ReplayResult') -> Figure:
             ax.axhspan(*margin_band_rpm(seen.measured.rpm, seen.required_margin_pct),
                        color=colour[c.order], alpha=0.08, lw=0)
     spacing = 0.035 * (high - low)
-    for c, y in zip(crits, _spread_labels([c.rpm for c in crits], spacing)):
+    label_rpm = _spread_labels([c.rpm for c in crits], spacing)
+    for c, y in zip(crits, label_rpm):
         ax.annotate(f'{c.rpm:.0f} {c.order:g}x m{c.mode_index}', xy=(1.0, c.rpm),
                     xycoords=('axes fraction', 'data'), xytext=(1.005, y),
                     textcoords=('axes fraction', 'data'), fontsize=7, color=colour[c.order],
@@ -111,9 +163,20 @@ def speed_alarm_figure(result: 'ReplayResult') -> Figure:
     ax.set_ylim(low, high)
     ax.set_xlim(0.0, max(result.duration_s, 1e-3))
     ax.set_ylabel('speed (rpm)')
+    # Title heights given (here and below): matplotlib's automatic title placement measures
+    # every tick label of the axes once more.
     ax.set_title(f'Reference speed and the {len(crits)} predicted critical speeds the run '
-                 'approached (of ' f'{len(result.prediction.critical_speeds)})')
-    ax.legend(loc='upper left', bbox_to_anchor=(1.09, 1.0), fontsize=8)
+                 'approached (of ' f'{len(result.prediction.critical_speeds)})', y=1.0)
+    # the legend right of the critical speeds' labels (0.85 in wide), the axes narrowed to it
+    legend = ax.legend(loc='upper left', bbox_to_anchor=(1.0, 1.0), fontsize=8,
+                       bbox_transform=offset_copy(ax.transAxes, fig, x=0.85, y=0.0,
+                                                  units='inches'))
+    margins['right'] = 0.85 + legend_width_in(fig, legend) + 0.1
+    fig.subplots_adjust(**inch_margins(fig, 2, 1, **margins))
+    if label_rpm and label_rpm[-1] > high:  # the labels pushed above the axes: room on top
+        above = (label_rpm[-1] - high) / (high - low) * ax.get_position().height
+        margins['top'] = max(margins['top'], above * fig.get_figheight() + 0.1)
+        fig.subplots_adjust(**inch_margins(fig, 2, 1, **margins))
     end = result.duration_s
     for row, source in enumerate(sources):
         level_events = [e for e in result.events if e.source == source and e.kind == 'level']
@@ -131,7 +194,7 @@ def speed_alarm_figure(result: 'ReplayResult') -> Figure:
     ax2.set_yticklabels(sources, fontsize=7)
     _run_time_axis(ax2)
     ax2.set_title('Alarm timeline (green OK, amber WARN, red ERROR, grey STALE; '
-                  'triangles: events)', fontsize=9)
+                  'triangles: events)', fontsize=9, y=1.0)
     return fig
 
 
@@ -140,8 +203,13 @@ def bode_figure(result: 'ReplayResult', order: float) -> Figure | None:
     store = result.store
     if store is None or not store.channels:
         return None
-    fig = Figure(figsize=(11, 6))
+    fig = report_figure(11.4, 5.5)
+    margins = {'left': 0.8, 'right': 0.2, 'top': 0.35, 'bottom': 0.55, 'hgap': 0.35}
+    fig.subplots_adjust(**inch_margins(fig, 2, 1, **margins))
     amp_ax, phase_ax = fig.subplots(2, 1, sharex=True)
+    amp_ax.set_yscale('log')
+    amp_ax.yaxis.set_major_formatter(PlainLogFormatter())
+    amp_ax.yaxis.set_minor_formatter(PlainLogFormatter(labelOnlyBase=False))
     phase_known = store.phase_references == {'tach'}
     for k, name in enumerate(store.channels):
         colour = f'C{k}'
@@ -150,8 +218,8 @@ def bode_figure(result: 'ReplayResult', order: float) -> Figure | None:
             if not rpm.size:
                 continue
             disp = displacement_amplitude(rpm, order, amplitude) * 1e6
-            amp_ax.semilogy(rpm, disp, color=colour, ls=PASS_STYLE[direction], lw=0.9,
-                            label=f'{name} {direction}')
+            amp_ax.plot(*envelope(rpm, disp, pixel_columns(amp_ax)), color=colour,
+                        ls=PASS_STYLE[direction], lw=0.9, label=f'{name} {direction}')
             if phase_known:
                 phase_ax.plot(rpm, np.degrees(np.angle(vector)), '.', color=colour, ms=1.5)
     rpm_range = data_rpm(result)
@@ -168,8 +236,12 @@ def bode_figure(result: 'ReplayResult', order: float) -> Figure | None:
     amp_ax.plot([], [], color='red', ls='--', lw=0.8, label='measured (half-power band)')
     amp_ax.set_xlim(*rpm_range)
     amp_ax.set_ylabel('displacement (um peak)')
-    amp_ax.set_title(f'Bode plot of order {order:g}x')
-    amp_ax.legend(fontsize=7, loc='upper left', bbox_to_anchor=(1.01, 1.0))
+    amp_ax.set_title(f'Bode plot of order {order:g}x', y=1.0)
+    legend = amp_ax.legend(fontsize=7, loc='upper left', bbox_to_anchor=(1.0, 1.0),
+                           bbox_transform=offset_copy(amp_ax.transAxes, fig, x=0.1, y=0.0,
+                                                      units='inches'))
+    margins['right'] = 0.1 + legend_width_in(fig, legend) + 0.1
+    fig.subplots_adjust(**inch_margins(fig, 2, 1, **margins))
     phase_ax.set_ylabel('phase (deg)' + ('' if phase_known else ' - no tach angle'))
     phase_ax.set_xlabel('reference speed (rpm)')
     phase_ax.set_ylim(-180, 180)
@@ -215,7 +287,9 @@ def polar_figure(result: 'ReplayResult', order: float = 1.0,
     if not curves:
         return None
     floor = POLAR_FLOOR * max(float(np.nanmax(d)) for _, d in curves.values())
-    fig = Figure(figsize=(7, 6))
+    fig = report_figure(7.1, 5.7)
+    margins = {'left': 0.45, 'right': 0.2, 'top': 0.8, 'bottom': 0.35}
+    fig.subplots_adjust(**inch_margins(fig, 1, 1, **margins))
     ax = fig.add_subplot(projection='polar')
     quiet = [name for name in store.channels if name not in curves]
     for k, name in enumerate(store.channels):
@@ -231,6 +305,12 @@ def polar_figure(result: 'ReplayResult', order: float = 1.0,
     note = '\nnot drawn (no steady phase above the floor): ' + ', '.join(quiet) if quiet else ''
     ax.set_title(f'Polar plot of order {order:g}x, run-up (um peak). Left out: points under '
                  f'{floor:.2g} um ({POLAR_FLOOR:.0%} of the peak) or whose phase jumps more than '
-                 f'{config.max_phase_step_deg:g} deg (noise){note}', fontsize=9, wrap=True)
-    ax.legend(fontsize=8, loc='upper left', bbox_to_anchor=(1.08, 1.0))
+                 f'{config.max_phase_step_deg:g} deg (noise){note}', fontsize=9, wrap=True,
+                 y=1.07)  # above the 90 deg label
+    # the legend right of the angle labels (0.45 in), the axes (square) narrowed to it
+    legend = ax.legend(fontsize=8, loc='upper left', bbox_to_anchor=(1.0, 1.0),
+                       bbox_transform=offset_copy(ax.transAxes, fig, x=0.45, y=0.0,
+                                                  units='inches'))
+    margins['right'] = 0.45 + legend_width_in(fig, legend) + 0.1
+    fig.subplots_adjust(**inch_margins(fig, 1, 1, **margins))
     return fig

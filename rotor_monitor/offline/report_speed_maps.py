@@ -3,7 +3,8 @@ The report's image plots against speed: measured vs predicted Campbell, cascade,
 
 Each function draws a :class:`matplotlib.figure.Figure` (no pyplot, no
 backend switch; :func:`rotor_monitor.offline.report_figures.png_base64` makes
-it a PNG) or returns None when the run has no data for it. The speed axis is
+it a PNG) in the fixed layout of :mod:`~rotor_monitor.offline.report_layout`,
+or returns None when the run has no data for it. The speed axis is
 the run's (:func:`data_rpm`); every image has a colour bar with its unit; an
 empty speed bin the run passed through takes the nearest spectrum (a spectrum
 spans several bins at a fast ramp), a speed the run never had is masked grey
@@ -14,10 +15,12 @@ from typing import TYPE_CHECKING
 
 import matplotlib
 from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection
 from matplotlib.colors import Colormap
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 import numpy as np
+from rotor_monitor.offline.report_layout import colour_bar, panel_rects, report_figure
 
 if TYPE_CHECKING:
     from rotor_monitor.offline.result import ReplayResult
@@ -43,19 +46,21 @@ def speed_covered(result: 'ReplayResult', centres_rpm: np.ndarray) -> np.ndarray
     """
     t_ns, rpm = result.speed.rows()
     centres_rpm = np.asarray(centres_rpm, dtype=float)
-    covered = np.zeros(centres_rpm.size, bool)
+    n = centres_rpm.size
     if not t_ns.size:
-        return covered
-    speed = rpm[:, 0]
-    gaps = result.coverage.speed_gaps.spans
-    for k in range(speed.size):
-        a, b = (speed[k], speed[k + 1]) if k + 1 < speed.size else (speed[k], speed[k])
-        if k + 1 < speed.size and any(g0 <= t_ns[k + 1] and t_ns[k] <= g1 for g0, g1 in gaps):
-            b = a
-        low, high = min(a, b), max(a, b)
-        i, j = np.searchsorted(centres_rpm, [low, high])
-        covered[max(i - 1, 0):j + 1] = True
-    return covered
+        return np.zeros(n, bool)
+    a = rpm[:, 0]
+    b = np.r_[a[1:], a[-1]]  # the next sample's speed (the last covers only its own)
+    for g0, g1 in result.coverage.speed_gaps.spans:
+        across = np.r_[(g0 <= t_ns[1:]) & (t_ns[:-1] <= g1), False]
+        b = np.where(across, a, b)
+    # sample k covers the centres [max(i - 1, 0), j] around its span [low, high]
+    start = np.maximum(np.searchsorted(centres_rpm, np.minimum(a, b)) - 1, 0)
+    stop = np.minimum(np.searchsorted(centres_rpm, np.maximum(a, b)) + 1, n)
+    depth = np.zeros(n + 1, int)
+    np.add.at(depth, start, 1)
+    np.add.at(depth, stop, -1)
+    return np.cumsum(depth[:n]) > 0
 
 
 def fill_gaps(values: np.ndarray, occupied: np.ndarray,
@@ -89,15 +94,18 @@ def _campbell_overlay(ax: Axes, result: 'ReplayResult', rpm_range: tuple[float, 
     """Draw the predicted modes, order lines and critical speeds on an (rpm, Hz) axis."""
     camp = result.prediction.campbell
     low, high = rpm_range
+    # one collection per kind of line: a line artist each costs as much as the whole set
     flexible = [mode for mode in camp.modes if mode.family != 'rigid']
-    for k, mode in enumerate(flexible):
-        ax.plot(camp.speeds_rpm, mode.frequency_hz, color='white', lw=0.8, alpha=0.8,
-                label='predicted modes' if k == 0 else None)
-    rpm = np.array([0.0, high])
+    if flexible:
+        ax.add_collection(LineCollection(
+            [np.column_stack([camp.speeds_rpm, mode.frequency_hz]) for mode in flexible],
+            colors='white', linewidths=0.8, alpha=0.8, label='predicted modes'), autolim=False)
     orders = sorted({*camp.orders, *(result.store.orders if result.store else ())})
-    for k, order in enumerate(orders):
-        ax.plot(rpm, order * rpm / 60.0, color='cyan', lw=0.6, ls='--', alpha=0.7,
-                label='order lines' if k == 0 else None)
+    if orders:
+        ax.add_collection(LineCollection(
+            [[(0.0, 0.0), (high, order * high / 60.0)] for order in orders], colors='cyan',
+            linewidths=0.6, linestyles='--', alpha=0.7, label='order lines'), autolim=False)
+    for order in orders:
         ax.annotate(f'{order:g}x', (high, order * high / 60.0), color='cyan',
                     fontsize=7, xytext=(2, 0), textcoords='offset points', annotation_clip=True)
     crit = [c for c in result.prediction.critical_speeds if low <= c.rpm <= high]
@@ -111,8 +119,10 @@ def campbell_figure(result: 'ReplayResult') -> Figure:
     """Return the measured-vs-predicted Campbell diagram: spectral peaks on the predictions."""
     cas = result.cascade
     rpm_range = data_rpm(result)
-    fig = Figure(figsize=(10, 6))
-    ax = fig.subplots()
+    fig = report_figure(8.2, 5.8)
+    # bottom: the speed axis and the legend row under it; right: the colour bar's ticks, label
+    ax = fig.add_axes(panel_rects(fig, 1, 1, left=0.7, right=0.75, top=0.35, bottom=0.95,
+                                  hgap=0.0, wgap=0.0)[0])
     ax.set_facecolor('#263238')
     if cas.peaks is not None and (cas.peaks >= 2).any():  # cells seen in 2+ spectra
         i, j = np.nonzero(cas.peaks >= 2)
@@ -122,14 +132,14 @@ def campbell_figure(result: 'ReplayResult') -> Figure:
         # yellow-green, apart from the red measured criticals and the cyan order lines
         dots = ax.scatter(rpm_c, hz_c, s=6, c=counts, cmap='summer_r', vmin=2,
                           vmax=max(3, int(counts.max())), label='measured spectral peaks')
-        fig.colorbar(dots, ax=ax, pad=0.01, ticks=MaxNLocator(integer=True),
-                     label='spectra with a peak in the cell (count)')
+        colour_bar(fig, ax, dots, 'spectra with a peak in the cell (count)',
+                   ticks=MaxNLocator(integer=True))
     _campbell_overlay(ax, result, rpm_range)
     ax.set_xlim(*rpm_range)
     ax.set_ylim(0, float(cas.peak_edges_hz[-1]))
     ax.set_xlabel('reference speed (rpm)')
     ax.set_ylabel('frequency (Hz)')
-    ax.set_title('Campbell diagram: predicted against measured')
+    ax.set_title('Campbell diagram: predicted against measured', y=1.0)  # y: no re-measuring
     ax.legend(loc='upper left', bbox_to_anchor=(0.0, -0.12), ncol=5, fontsize=8,
               facecolor='#263238', labelcolor='white')
     return fig
@@ -151,32 +161,36 @@ def _mean_db(result: 'ReplayResult', amplitude_sum: np.ndarray, count: np.ndarra
 
 
 def _image_panels(rpm: np.ndarray, y: np.ndarray, db: np.ma.MaskedArray, channels: tuple,
-                  cmap: str, panel_height: float) -> tuple[Figure, list[Axes]]:
+                  cmap: str, panel_height: float,
+                  bottom: float = 0.0) -> tuple[Figure, list[Axes]]:
     """
     Return a figure of one image per sensor (two per row) and its panels.
 
     ``db`` (n_rpm, n_y, n_channels) against ``rpm`` (n_rpm,) and ``y`` (n_y,);
     the colour scale of each panel runs from its 5th percentile to its maximum.
+    ``panel_height`` (inches) per row; ``bottom`` (inches) is left free under
+    the panels (for a figure legend).
     """
     n = len(channels)
     cols = 2 if n > 1 else 1
     rows = int(math.ceil(n / cols))
-    fig = Figure(figsize=(7.5 * cols, panel_height * rows), constrained_layout=True)
-    axes = fig.subplots(rows, cols, squeeze=False)
+    fig = report_figure(7.55 * cols, panel_height * rows + bottom)
+    # top: the title and the panels' names; between panels: a colour bar's ticks and label
+    # and the next panel's axis labels
+    rects = panel_rects(fig, n, cols, left=0.7, right=0.75, top=0.65, bottom=bottom + 0.55,
+                        hgap=0.75, wgap=1.4)
     panels = []
     for k, name in enumerate(channels):
-        ax = axes[k // cols][k % cols]
+        ax = fig.add_axes(rects[k])
         image = db[:, :, k]
         finite = image.compressed()
         low, high = (np.percentile(finite, 5), finite.max()) if finite.size else (-60, 0)
         mesh = ax.pcolormesh(rpm, y, image.T, shading='nearest', cmap=_image_cmap(cmap),
                              vmin=low, vmax=high)
-        fig.colorbar(mesh, ax=ax, pad=0.01, label='amplitude (dB re 1 m/s^2 peak)')
-        ax.set_title(name)
+        colour_bar(fig, ax, mesh, 'amplitude (dB re 1 m/s^2 peak)')
+        ax.set_title(name, y=1.0)  # y given: no re-measuring of the tick labels to place it
         ax.set_xlabel('reference speed (rpm)')
         panels.append(ax)
-    for k in range(n, rows * cols):
-        axes[k // cols][k % cols].axis('off')
     return fig, panels
 
 
@@ -188,7 +202,8 @@ def cascade_figure(result: 'ReplayResult') -> Figure | None:
         return None
     centres = 0.5 * (cas.edges_rpm[1:] + cas.edges_rpm[:-1])
     db = _mean_db(result, cas.amplitude_sum, cas.count, centres)
-    fig, panels = _image_panels(centres, cas.freqs_hz, db, cas.channels, 'viridis', 4.8)
+    fig, panels = _image_panels(centres, cas.freqs_hz, db, cas.channels, 'viridis', 4.6,
+                                bottom=0.35)
     rpm_range = data_rpm(result)
     for ax in panels:
         _campbell_overlay(ax, result, rpm_range)
@@ -196,9 +211,10 @@ def cascade_figure(result: 'ReplayResult') -> Figure | None:
         ax.set_ylim(0, float(cas.freqs_hz[-1]))
         ax.set_ylabel('frequency (Hz)')
     handles, labels = panels[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc='outside lower center', ncol=4, fontsize=8,
+    fig.legend(handles, labels, loc='lower center', ncol=4, fontsize=8,
                facecolor='#263238', labelcolor='white')
-    fig.suptitle('Cascade of spectra against speed; grey: speeds with no spectrum')
+    fig.suptitle('Cascade of spectra against speed; grey: speeds with no spectrum', y=0.995,
+                 va='top')
     return fig
 
 
@@ -210,8 +226,9 @@ def order_map_figure(result: 'ReplayResult') -> Figure | None:
     first, last = np.flatnonzero(om.count > 0)[[0, -1]]
     db = _mean_db(result, om.amplitude_sum, om.count, om.bins.centres_rpm)[first:last + 1]
     rpm = om.bins.centres_rpm[first:last + 1]
-    fig, panels = _image_panels(rpm, om.orders, db, om.channels, 'magma', 4.2)
+    fig, panels = _image_panels(rpm, om.orders, db, om.channels, 'magma', 4.0)
     for ax in panels:
         ax.set_ylabel('order')
-    fig.suptitle('Order map: order spectrum against speed; grey: speeds with no data')
+    fig.suptitle('Order map: order spectrum against speed; grey: speeds with no data',
+                 y=0.995, va='top')
     return fig
