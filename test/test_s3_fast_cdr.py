@@ -281,10 +281,11 @@ def test_a_definition_of_another_layout_gets_no_fast_decoder():
 
 
 def read_bag(path, monkeypatch, fast):
-    """Return (records, report) of BagSource over ``path``, or ('error', text)."""
+    """Return (records, report) of BagSource over ``path`` (rosbags only unless ``fast``)."""
     with monkeypatch.context() as patch:
-        if not fast:
+        if not fast:  # rosbags reads and deserialises every message
             patch.setattr(bag_source, 'fast_decoder', lambda store, msgtype: None)
+            patch.setattr(BagSource, '_chunk_messages', staticmethod(lambda *args: None))
         try:
             with BagSource(path, rate=0.0) as source:
                 return list(source), source.report()

@@ -10,7 +10,8 @@ up to the damage.
 """
 from __future__ import annotations
 
-from collections.abc import Generator
+from collections.abc import Generator, Iterator
+import itertools
 import os
 from pathlib import Path
 import sqlite3
@@ -18,10 +19,9 @@ from typing import Any, NamedTuple
 
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
-from rosbags.interfaces import MessageDefinitionFormat
+from rosbags.interfaces import Connection, MessageDefinitionFormat
 from rosbags.rosbag2 import Reader
 from rosbags.serde import SerdeError
-from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.store import Typestore
 from rotor_monitor.ingest.bag_types import (
     deserialize,
@@ -30,11 +30,17 @@ from rotor_monitor.ingest.bag_types import (
     frame_typestore,
     is_service_event,
     JOINT_STATE,
-    types_of_definition,
+    stored_typestore,
     VIBRATION_TYPES,
 )
 from rotor_monitor.ingest.can_sources import FrameTally
 from rotor_monitor.ingest.fast_cdr import fast_decoder, FastDecoder
+from rotor_monitor.ingest.mcap_chunks import (
+    channel_connections,
+    chunk_messages,
+    ChunkError,
+    mcap_index,
+)
 from rotor_monitor.ingest.source_base import MAX_LISTED, ReplaySource, SourceError, SourceItem
 from rotor_monitor.ros.encoding import decode_speed, decode_vibration
 from rotor_monitor.ros.messages import MessageFormatError, TOPIC_SPEED, TOPIC_VIBRATION
@@ -106,6 +112,7 @@ class BagSource(ReplaySource):
         self._last_stamp: dict[str, int] = {}
         self._count = 0
         self._last_ns: int | None = None
+        self._default_store: Typestore | None = None
 
     def _wanted(self, topic: str, msgtype: str) -> bool:
         if is_service_event(topic, msgtype):
@@ -151,30 +158,31 @@ class BagSource(ReplaySource):
         info = self.ignored.setdefault(topic, {'type': msgtype, 'messages': 0})
         info['messages'] = (info['messages'] or 0) + 1
 
-    def _channel(self, topic: str, msgtype: str, definition: str, encoding: str,
-                 default: Typestore) -> _Wanted:
+    def _channel(self, topic: str, msgtype: str, definition: str, encoding: str) -> _Wanted:
         """Return how to read ``topic``: the typestore of its stored definition, else ROS 2's."""
-        store = self._typestore(topic, msgtype, definition, encoding, default)
+        store = self._typestore(topic, msgtype, definition, encoding)
         return _Wanted(topic, msgtype, store, fast_decoder(store, msgtype))
 
-    def _typestore(self, topic: str, msgtype: str, definition: str, encoding: str,
-                   default: Typestore) -> Typestore:
+    def _default(self) -> Typestore:
+        """Return the ROS 2 typestore with the frame types (made once, when first needed)."""
+        if self._default_store is None:
+            self._default_store = frame_typestore()
+        return self._default_store
+
+    def _typestore(self, topic: str, msgtype: str, definition: str, encoding: str) -> Typestore:
         """Return a typestore that knows ``msgtype``: the stored definition, else ROS 2's."""
         if definition:
-            store = get_typestore(Stores.EMPTY)
             try:
-                store.register(types_of_definition(definition, msgtype, encoding))
-                store.get_msgdef(msgtype)
-                return store
+                return stored_typestore(definition, msgtype, encoding)
             except Exception as err:  # noqa: B902 - rosbags' parsers fail their own ways
-                if msgtype not in default.fielddefs:
+                if msgtype not in self._default().fielddefs:
                     raise SourceError(
                         f'bag {self.path}: topic {topic}: its stored {msgtype} definition '
                         f'cannot be parsed ({type(err).__name__}: {str(err)[:200]})') from None
-        if msgtype not in default.fielddefs:
+        if msgtype not in self._default().fielddefs:
             raise SourceError(f'bag {self.path}: topic {topic}: the bag stores no definition of '
                               f'{msgtype} and it is no ROS 2 default type')
-        return default
+        return self._default()
 
     def _records(self) -> Generator[tuple[int, SourceItem], None, None]:
         try:
@@ -187,7 +195,6 @@ class BagSource(ReplaySource):
         try:
             connections = reader.connections
             wanted = self._select([(c.topic, c.msgtype, c.msgcount) for c in connections])
-            default = frame_typestore()
             stores = {}
             for c in connections:
                 if (c.topic, c.msgtype) in wanted:
@@ -195,13 +202,13 @@ class BagSource(ReplaySource):
                     stores[c.id] = self._channel(
                         c.topic, c.msgtype, c.msgdef.data if stored else '',
                         'ros2idl' if c.msgdef.format == MessageDefinitionFormat.IDL
-                        else 'ros2msg', default)
+                        else 'ros2msg')
             used = [c for c in connections if c.id in stores]
             listed = sum(c.msgcount or 0 for c in used)
-            messages = reader.messages(connections=used)
+            messages = self._messages(reader, used, stores)
             while True:
                 try:
-                    connection, time_ns, raw = next(messages)
+                    channel, time_ns, raw = next(messages)
                 except StopIteration:
                     if self._count < listed:  # a chunk or page that ends early, silently
                         raise self._damaged(
@@ -210,16 +217,57 @@ class BagSource(ReplaySource):
                     return
                 except Exception as err:  # noqa: B902 - storage plugins fail their own ways
                     raise self._damaged('in a message record', err) from None
-                item = self._item(stores[connection.id], time_ns, raw)
+                item = self._item(channel, time_ns, raw)
                 if item is not None:
                     yield item
         finally:
             if messages is not None:
-                messages.close()  # its cursor first, so the storage closes
+                messages.close()  # rosbags' cursor first, so the storage closes
             try:
                 reader.close()
             except Exception:  # noqa: B902 - closing a damaged bag; nothing was written to it
                 pass
+
+    def _messages(self, reader: Reader, used: list[Connection],
+                  stores: dict[int, _Wanted]) -> Generator[tuple[_Wanted, int, bytes], None, None]:
+        """
+        Yield (wanted topic, bag time ns, CDR bytes) of the ``used`` connections in bag order.
+
+        An indexed MCAP file straight from its chunks (mcap_chunks) as far as
+        that reader vouches for the bytes; rosbags reads the rest (skipping
+        what was yielded), and every other bag, and says what is damaged.
+        """
+        done = 0
+        fast = self._chunk_messages(reader, used, stores)
+        if fast is not None:
+            try:
+                for item in fast:
+                    yield item
+                    done += 1
+                return
+            except ChunkError:
+                pass
+        rest = reader.messages(connections=used)
+        try:
+            for connection, time_ns, raw in itertools.islice(rest, done, None):
+                yield stores[connection.id], time_ns, raw
+        finally:
+            rest.close()  # its cursor first, so the storage closes
+
+    @staticmethod
+    def _chunk_messages(reader: Reader, used: list[Connection], stores: dict[int, _Wanted]
+                        ) -> Iterator[tuple[_Wanted, int, bytes]] | None:
+        """Return the fast reader of a bag of one uncompressed indexed MCAP file, or None."""
+        storages = getattr(reader.storage, 'storages', [reader.storage])
+        if reader.compression_mode or len(storages) != 1 \
+                or Path(storages[0].path).suffix != '.mcap':
+            return None
+        index = mcap_index(Path(storages[0].path))
+        pairs = None if index is None else channel_connections(
+            index, used, by_id=storages[0] is reader.storage)
+        if index is None or pairs is None:
+            return None
+        return chunk_messages(index, {cid: stores[c.id] for cid, c in pairs.items()})
 
     def _damaged(self, where: str, err: Exception | str) -> SourceError:
         last = '' if self._last_ns is None else f', last message at t={self._last_ns * 1e-9:.6f} s'
@@ -313,7 +361,6 @@ class BagSource(ReplaySource):
 
     def _salvage_mcap(self, path: Path) -> Generator[tuple[int, SourceItem], None, None]:
         """Read an MCAP file record by record (no index needed) up to the damage."""
-        default = frame_typestore()
         schemas, channels, ignored = {}, {}, {}
         with open(path, 'rb') as stream:
             records = StreamReader(stream, validate_crcs=True).records
@@ -336,7 +383,7 @@ class BagSource(ReplaySource):
                     if schema is not None and self._wanted(record.topic, msgtype):
                         channels[record.id] = self._channel(
                             record.topic, msgtype, schema.data.decode(errors='replace'),
-                            schema.encoding, default)
+                            schema.encoding)
                     else:
                         ignored[record.id] = (record.topic, msgtype)
                         self.ignored.setdefault(record.topic, {'type': msgtype, 'messages': 0})
@@ -351,7 +398,6 @@ class BagSource(ReplaySource):
 
     def _salvage_db3(self, path: Path) -> Generator[tuple[int, SourceItem], None, None]:
         """Read a sqlite3 bag file row by row (recording order) up to the damage."""
-        default = frame_typestore()
         try:
             db = sqlite3.connect(f'file:{path}?immutable=1', uri=True)
         except sqlite3.Error as err:
@@ -372,7 +418,7 @@ class BagSource(ReplaySource):
             for tid, (topic, msgtype) in topics.items():
                 if self._wanted(topic, msgtype):
                     definition, encoding = definitions.get(msgtype, ('', 'ros2msg'))
-                    wanted[tid] = self._channel(topic, msgtype, definition, encoding, default)
+                    wanted[tid] = self._channel(topic, msgtype, definition, encoding)
                 else:
                     self.ignored.setdefault(topic, {'type': msgtype, 'messages': 0})
         except sqlite3.Error as err:

@@ -7,6 +7,7 @@ PointCloud2 of older recordings) and the raw CAN frames of ros2_socketcan
 """
 from __future__ import annotations
 
+import functools
 import struct
 from typing import Any
 
@@ -50,6 +51,21 @@ def types_of_definition(definition: str, msgtype: str, encoding: str) -> dict[st
     if encoding.lower().startswith('ros2idl') or encoding.lower() == 'idl':
         return get_types_from_idl(definition)
     return get_types_from_msg(definition, msgtype)
+
+
+@functools.lru_cache(maxsize=64)
+def stored_typestore(definition: str, msgtype: str, encoding: str) -> Typestore:
+    """
+    Return a typestore of the definition of ``msgtype`` a bag stores (``encoding`` msg or idl).
+
+    Kept for the next bag (or the next opening of this one) storing the same
+    text: parsing it takes longer than reading a minute of speed samples.
+    Raises what rosbags' parsers raise for a definition they cannot read.
+    """
+    store = get_typestore(Stores.EMPTY)
+    store.register(types_of_definition(definition, msgtype, encoding))
+    store.get_msgdef(msgtype)
+    return store
 
 
 def frame_message(msg: Any, msgtype: str, time_ns: int) -> can.Message:
