@@ -199,16 +199,22 @@ class SensorHealthMonitor:
         Return '' when it is usable, else the :attr:`speed` counter that
         rejected it ('nonfinite' or 'time_backwards').
         """
+        stamp_ns = sample.stamp_ns
         self.speed['samples'] += 1
-        self._advance(sample.stamp_ns)
-        if not math.isfinite(float(sample.velocity_rad_s[index])):
-            self.speed_problem(sample.stamp_ns, 'nonfinite')
+        self._advance(stamp_ns)
+        if not math.isfinite(sample.velocity_rad_s[index]):
+            self.speed_problem(stamp_ns, 'nonfinite')
             return 'nonfinite'
-        last_ns = self._speed.last_ns
-        if last_ns is not None and sample.stamp_ns <= last_ns:
-            self.speed_problem(sample.stamp_ns, 'time_backwards')
+        speed = self._speed
+        last_ns = speed.last_ns
+        if last_ns is not None and stamp_ns <= last_ns:
+            self.speed_problem(stamp_ns, 'time_backwards')
             return 'time_backwards'
-        self._record(self._speed, sample.stamp_ns, data=True)
+        if last_ns is not None and self._now_ns is not None and \
+                self._now_ns - last_ns <= self._stale_ns:
+            speed.last_ns = stamp_ns  # _record of good data from a fresh source, written out
+            return ''
+        self._record(speed, stamp_ns, data=True)
         return ''
 
     def speed_problem(self, stamp_ns: int, counter: str) -> None:

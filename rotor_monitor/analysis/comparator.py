@@ -211,28 +211,32 @@ class Comparator:
     def on_speed(self, sample: SpeedSample) -> ComparatorOutput:
         """Feed one SpeedSample; returns the events (critical-speed proximity)."""
         out = ComparatorOutput()
+        names, stamp_ns = sample.names, sample.stamp_ns
         ref = self.config.reference_shaft
-        if ref and ref not in sample.names or not sample.names:
+        if ref and ref not in names or not names:
             self.health.stream_problem('malformed')
             out.rejected = 'malformed'
             return self._finish(out)
-        out.rejected = self.stamps.check(TOPIC_SPEED, sample.stamp_ns)
-        if out.rejected:
+        rejected = self.stamps.check(TOPIC_SPEED, stamp_ns)
+        if rejected:
+            out.rejected = rejected
             return self._finish(out)
-        index = sample.names.index(ref) if ref else 0
-        out.rejected = self.health.check_speed(sample, index)
-        if out.rejected:
+        index = names.index(ref) if ref else 0
+        rejected = self.health.check_speed(sample, index)
+        if rejected:
+            out.rejected = rejected
             return self._finish(out)
         omega = float(sample.velocity_rad_s[index])
         rpm = omega * RPM_PER_RAD_S
-        before = self.critical.implausible
-        events = self.critical.update(sample.stamp_ns, rpm)
-        if self.critical.implausible != before:
-            self.health.speed_problem(sample.stamp_ns, 'implausible')
+        critical = self.critical
+        before = critical.implausible
+        events = critical.update(stamp_ns, rpm)
+        if critical.implausible != before:
+            self.health.speed_problem(stamp_ns, 'implausible')
             out.rejected = 'implausible'
             return self._finish(out)
-        position = None if sample.position_rad is None else float(sample.position_rad[index])
-        self._speed.append(sample.stamp_ns, omega, position)
+        position = sample.position_rad
+        self._speed.append(stamp_ns, omega, None if position is None else float(position[index]))
         self.speed_rpm = rpm
         if events:
             out.events.extend(e for e in events if e.kind != 'level')

@@ -86,11 +86,16 @@ class StampWindow:
     def check(self, topic: str, stamp_ns: int) -> str:
         """Return '' if ``stamp_ns`` is plausible (and remember it), else the rejection kind."""
         stamp_ns = int(stamp_ns)
-        reference = self.reference_ns()
+        # reference_ns() and _accept() written out on this path: it runs for every record.
+        clock, last = self.clock_ns, self.last_ns
+        reference = last if clock is None else clock + self.offset_ns
         window_ns = self._window_ns
         deviation = 0 if reference is None else stamp_ns - reference
         if -window_ns <= deviation <= window_ns:
-            self._accept(stamp_ns)
+            if self._run:
+                self._candidate_ns, self._run = None, 0
+            if last is None or stamp_ns > last:
+                self.last_ns = stamp_ns
             return ''
         counts = self.counts.setdefault(topic, dict.fromkeys(KINDS, 0))
         if self._candidate_ns is not None and abs(deviation - self._candidate_ns) <= window_ns:

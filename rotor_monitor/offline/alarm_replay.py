@@ -164,6 +164,8 @@ class AlarmReplay:
 
     def on_time(self, time_ns: int) -> None:
         """Run the node's clock ticks (every tick_period_s of bag time) up to ``time_ns``."""
+        if self.next_tick_ns is not None and time_ns < self.next_tick_ns:
+            return  # no tick due (most records)
         if self.next_tick_ns is None:
             self.next_tick_ns = (time_ns // self.tick_ns + 1) * self.tick_ns
         # A long silence: the ticks of its first MAX_TICK_CATCHUP_S (timeouts, STALE) run,
