@@ -303,8 +303,7 @@ def assert_same_reading(fast, slow):
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_a_bag_reads_the_same_with_and_without_the_fast_decoders(tmp_path, monkeypatch,
-                                                                  storage):
+def test_a_bag_reads_the_same_with_and_without_the_fast_decoders(tmp_path, monkeypatch, storage):
     """Records, faults and their first texts of a bag with broken messages are the same."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     path = tmp_path / 'bag'
@@ -340,6 +339,7 @@ def test_our_writers_bag_is_read_by_the_fast_decoders(tmp_path, monkeypatch):
                                np.full((256, 1), i, np.float32)) for i in range(5)]
     path = write_bag(tmp_path / 'ours', sorted(records, key=lambda r: r.stamp_ns))
     fast = read_bag(path, monkeypatch, True)
+
     def refuse(*args):
         raise AssertionError(f'rosbags asked to deserialise {args[2]}')
     with monkeypatch.context() as patch:

@@ -25,6 +25,7 @@ NUL) or elements; a sequence's elements are aligned only when it has any.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 import struct
 from typing import Any, NamedTuple
 
@@ -58,7 +59,8 @@ _CDR_PAD = 3
 _RCLPY_PAD = 7
 
 
-class _PointField(NamedTuple):
+@dataclass(frozen=True, slots=True)
+class _PointField:
     """A sensor_msgs/PointField's values (what ``cloud_block`` reads of one)."""
 
     name: str
