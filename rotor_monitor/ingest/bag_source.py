@@ -10,7 +10,7 @@ up to the damage.
 """
 from __future__ import annotations
 
-from collections.abc import Generator, Iterator
+from collections.abc import Generator
 import itertools
 import os
 from pathlib import Path
@@ -247,6 +247,8 @@ class BagSource(ReplaySource):
                 return
             except ChunkError:
                 pass
+            finally:
+                fast.close()  # its file
         rest = reader.messages(connections=used)
         try:
             for connection, time_ns, raw in itertools.islice(rest, done, None):
@@ -256,7 +258,7 @@ class BagSource(ReplaySource):
 
     @staticmethod
     def _chunk_messages(reader: Reader, used: list[Connection], stores: dict[int, _Wanted]
-                        ) -> Iterator[tuple[_Wanted, int, bytes]] | None:
+                        ) -> Generator[tuple[_Wanted, int, bytes], None, None] | None:
         """Return the fast reader of a bag of one uncompressed indexed MCAP file, or None."""
         storages = getattr(reader.storage, 'storages', [reader.storage])
         if reader.compression_mode or len(storages) != 1 \

@@ -21,7 +21,7 @@ footer (summary offset) and magic; integers little-endian.
 from __future__ import annotations
 
 import bisect
-from collections.abc import Iterator, Sequence
+from collections.abc import Generator, Sequence
 import io
 import operator
 from pathlib import Path
@@ -238,7 +238,8 @@ def _chunk_items(stream: BinaryIO, chunk: _Chunk, wanted: dict[int, Any]) -> lis
     return items
 
 
-def chunk_messages(index: McapIndex, wanted: dict[int, Any]) -> Iterator[tuple[Any, int, bytes]]:
+def chunk_messages(index: McapIndex,
+                   wanted: dict[int, Any]) -> Generator[tuple[Any, int, bytes], None, None]:
     """
     Yield (``wanted[channel id]``, log time ns, data) of ``wanted`` channels in rosbags' order.
 
