@@ -123,15 +123,24 @@ def test_other_model_code_is_solved_again(cache, solves, monkeypatch):
     assert len(solves) == 2
 
 
-def test_version_key_covers_the_model_sources():
-    """The key hashes rotor_model's sources and the prediction's own modules."""
-    root = Path(prediction_cache.__file__).resolve().parents[2]
-    for name in prediction_cache.MODEL_SOURCES:
-        assert (root / name).exists(), name
-    assert 'rotor_model' in prediction_cache.MODEL_SOURCES
-    assert 'rotor_monitor/analysis/prediction.py' in prediction_cache.MODEL_SOURCES
-    key = prediction_cache.version_key()
-    assert len(key) == 64 and key == prediction_cache.version_key()
+def test_version_key_covers_the_model_sources(tmp_path, monkeypatch):
+    """The key hashes every source file of the model packages: an edit of one is a new key."""
+    assert {'rotor_model', 'rotor_monitor.analysis.prediction'} <= \
+        set(prediction_cache.MODEL_SOURCES)
+    package = tmp_path / 's2_fake_model'
+    (package / 'sub').mkdir(parents=True)
+    (package / '__init__.py').write_text('')
+    (package / 'sub' / 'stiffness.py').write_text('FACTOR = 1.0\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(prediction_cache, 'MODEL_SOURCES',
+                        (*prediction_cache.MODEL_SOURCES, 's2_fake_model'))
+    keys = []
+    for text in ('FACTOR = 1.0\n', 'FACTOR = 1.0\n', 'FACTOR = 1.01\n'):
+        (package / 'sub' / 'stiffness.py').write_text(text)
+        prediction_cache.version_key.cache_clear()
+        keys.append(prediction_cache.version_key())
+    prediction_cache.version_key.cache_clear()
+    assert keys[0] == keys[1] != keys[2] and len(keys[0]) == 64
 
 
 def _damage_truncated(path: Path) -> None:

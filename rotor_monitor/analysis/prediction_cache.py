@@ -30,6 +30,7 @@ from collections.abc import Callable
 import dataclasses
 import functools
 import hashlib
+import importlib.util
 from importlib.metadata import PackageNotFoundError, version
 import json
 import logging
@@ -50,16 +51,16 @@ log = logging.getLogger(__name__)
 CACHE_ENV = 'ROTOR_MONITOR_CACHE_DIR'
 CACHE_OFF = 'off'
 FORMAT = 'rotor_monitor.prediction_cache/1'
-_PACKAGE = Path(__file__).resolve().parents[1]
-# The code whose answer a cached prediction is: the whole model, and what turns it into the
-# received prediction (solve arguments, codecs, the covering re-solve's choices, this file).
+# The code whose answer a cached prediction is (modules and packages, all their sources): the
+# whole model, and what turns it into the received prediction (solve arguments, codecs, the
+# covering re-solve's choices, this file).
 MODEL_SOURCES = (
     'rotor_model',
-    'rotor_monitor/analysis/prediction.py',
-    'rotor_monitor/analysis/prediction_cache.py',
-    'rotor_monitor/analysis/resonance_pairing.py',
-    'rotor_monitor/ros/prediction_encoding.py',
-    'rotor_monitor/ros/messages.py',
+    'rotor_monitor.analysis.prediction',
+    'rotor_monitor.analysis.prediction_cache',
+    'rotor_monitor.analysis.resonance_pairing',
+    'rotor_monitor.ros.prediction_encoding',
+    'rotor_monitor.ros.messages',
 )
 
 
@@ -80,7 +81,8 @@ def version_key() -> str:
     Return the sha256 (hex) of everything that could give another prediction of one question.
 
     The rotor_monitor, numpy and scipy versions and the bytes of every
-    :data:`MODEL_SOURCES` file; computed once per process (a few ms).
+    source file of the :data:`MODEL_SOURCES` modules and packages; computed
+    once per process (a few ms).
     """
     try:
         software = version('rotor_monitor')
@@ -88,11 +90,18 @@ def version_key() -> str:
         software = 'unknown'
     digest = hashlib.sha256(f'{software};numpy {np.__version__};scipy {scipy.__version__}'
                             .encode())
-    root = _PACKAGE.parent
     for name in MODEL_SOURCES:
-        path = root / name
-        for source in sorted(path.rglob('*.py')) if path.is_dir() else [path]:
-            digest.update(str(source.relative_to(root)).encode() + b'\0' + source.read_bytes())
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            raise ImportError(f'prediction cache: no sources of {name} to hash')
+        if spec.submodule_search_locations:   # a package: every source file below it
+            files = [(str(path.relative_to(root)), path)
+                     for root in map(Path, spec.submodule_search_locations)
+                     for path in sorted(root.rglob('*.py'))]
+        else:
+            files = [(Path(spec.origin).name, Path(spec.origin))]
+        for relative, path in files:
+            digest.update(f'{name}/{relative}'.encode() + b'\0' + path.read_bytes())
     return digest.hexdigest()
 
 
