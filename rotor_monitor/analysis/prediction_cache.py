@@ -30,8 +30,8 @@ from collections.abc import Callable
 import dataclasses
 import functools
 import hashlib
-import importlib.util
 from importlib.metadata import PackageNotFoundError, version
+import importlib.util
 import json
 import logging
 import os
