@@ -40,6 +40,7 @@ from rotor_monitor.offline.report_figures import (
 )
 from rotor_monitor.offline.report_html import render_html
 from rotor_monitor.offline.report_json import jsonable
+from rotor_monitor.offline.report_layout import ticks_in_view
 from rotor_monitor.offline.report_speed_maps import (
     campbell_figure,
     cascade_figure,
@@ -61,7 +62,7 @@ def draw_figures(result: 'ReplayResult') -> dict[str, Figure | None]:
     Return the report's figures by key, in page order after the tables (None: no data).
 
     'speed', 'campbell', 'cascade', one Bode plot per tracked order ('1x', '2x'
-    ...), 'polar' (1x), 'order_map'.
+    ...), 'polar' (1x), 'order_map'; final, their ticks fixed to those in view.
     """
     figures = {'speed': speed_alarm_figure(result), 'campbell': campbell_figure(result),
                'cascade': cascade_figure(result)}
@@ -70,6 +71,9 @@ def draw_figures(result: 'ReplayResult') -> dict[str, Figure | None]:
             figures[f'{order:g}x'] = bode_figure(result, order)
     figures['polar'] = polar_figure(result)
     figures['order_map'] = order_map_figure(result)
+    for fig in figures.values():
+        if fig is not None:
+            ticks_in_view(fig)
     return figures
 
 

@@ -33,6 +33,7 @@ from rotor_monitor.analysis.order_tracking import DIRECTIONS
 from rotor_monitor.analysis.resonance import ResonanceConfig
 from rotor_monitor.offline.report_coverage import run_clock, run_seconds
 from rotor_monitor.offline.report_layout import (
+    across,
     DPI,
     envelope,
     inch_margins,
@@ -140,8 +141,9 @@ def speed_alarm_figure(result: 'ReplayResult') -> Figure:
     concern = {id(c.predicted): c for c in result.comparisons
                if c.status == 'matched' and c.margin_ok is False}
     high = max([high] + [c.rpm * 1.02 for c in crits])
+    across(ax, 'y', [c.rpm for c in crits], colors=[colour[c.order] for c in crits],
+           linewidths=0.8)
     for c in crits:
-        ax.axhline(c.rpm, color=colour[c.order], lw=0.8)
         seen = concern.get(id(c))
         if seen is not None and seen.measured is not None:
             ax.axhspan(*margin_band_rpm(seen.measured.rpm, seen.required_margin_pct),
@@ -153,8 +155,8 @@ def speed_alarm_figure(result: 'ReplayResult') -> Figure:
                     xycoords=('axes fraction', 'data'), xytext=(1.005, y),
                     textcoords=('axes fraction', 'data'), fontsize=7, color=colour[c.order],
                     va='center', annotation_clip=False)
-    for m in result.resonances:
-        ax.axhline(m.rpm, color='red', lw=0.8, ls='--')
+    across(ax, 'y', [m.rpm for m in result.resonances], colors='red', linewidths=0.8,
+           linestyles='--')
     for o in orders:
         ax.plot([], [], color=colour[o], label=f'predicted {o:g}x critical')
     ax.fill_between([], [], color='0.5', alpha=0.2,
@@ -223,15 +225,16 @@ def bode_figure(result: 'ReplayResult', order: float) -> Figure | None:
             if phase_known:
                 phase_ax.plot(rpm, np.degrees(np.angle(vector)), '.', color=colour, ms=1.5)
     rpm_range = data_rpm(result)
-    for c in result.prediction.critical_speeds:
-        if math.isclose(c.order, order) and rpm_range[0] <= c.rpm <= rpm_range[1]:
-            amp_ax.axvline(c.rpm, color='orange', lw=0.7)
-    for m in result.resonances:
-        if math.isclose(m.order, order):
-            amp_ax.axvline(m.rpm, color='red', ls='--', lw=0.8)
-            for hp in m.passes.values():
-                if math.isfinite(hp.low_rpm) and math.isfinite(hp.high_rpm):
-                    amp_ax.axvspan(hp.low_rpm, hp.high_rpm, color='red', alpha=0.08)
+    across(amp_ax, 'x', [c.rpm for c in result.prediction.critical_speeds
+                         if math.isclose(c.order, order)
+                         and rpm_range[0] <= c.rpm <= rpm_range[1]],
+           colors='orange', linewidths=0.7)
+    seen = [m for m in result.resonances if math.isclose(m.order, order)]
+    across(amp_ax, 'x', [m.rpm for m in seen], colors='red', linewidths=0.8, linestyles='--')
+    for m in seen:
+        for hp in m.passes.values():
+            if math.isfinite(hp.low_rpm) and math.isfinite(hp.high_rpm):
+                amp_ax.axvspan(hp.low_rpm, hp.high_rpm, color='red', alpha=0.08)
     amp_ax.plot([], [], color='orange', lw=0.7, label='predicted critical')
     amp_ax.plot([], [], color='red', ls='--', lw=0.8, label='measured (half-power band)')
     amp_ax.set_xlim(*rpm_range)

@@ -8,18 +8,21 @@ labels, legends: :func:`text_width_in`, :func:`legend_width_in`). No layout
 engine and no tight bounding box: each costs one more full draw of the figure,
 and a report has nine figures to draw per replay.
 :func:`envelope` cuts a line series to what the pixel columns of its axes can
-show (the lowest and the highest point of every column, so a peak stays).
+show (the lowest and the highest point of every column, so a peak stays);
+:func:`across` draws many lines across an axes as one artist.
 """
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 from matplotlib.cm import ScalarMappable
+from matplotlib.collections import LineCollection
 from matplotlib.colorbar import Colorbar
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties
+from matplotlib.ticker import NullLocator
 import numpy as np
 import numpy.typing as npt
 
@@ -112,6 +115,46 @@ def legend_width_in(fig: Figure, legend: Artist) -> float:
 def pixel_columns(ax: Axes) -> int:
     """Return the width of an axes in pixels (at least 1)."""
     return max(1, int(round(ax.get_position().width * ax.figure.bbox.width)))
+
+
+def ticks_in_view(fig: Figure) -> None:
+    """
+    Fix the ticks of every cartesian axis of ``fig`` to those its locators put in view.
+
+    A locator returns ticks beyond the limits too; matplotlib makes a tick
+    (three lines, two texts) for each before it drops them, a third of the
+    ticks of the report. Call it when the figure's limits are final.
+    """
+    for ax in fig.axes:
+        if ax.name != 'rectilinear':
+            continue
+        for axis in (ax.xaxis, ax.yaxis):
+            low, high = sorted(axis.get_view_interval())
+            for minor in (False, True):
+                locator = axis.get_minor_locator() if minor else axis.get_major_locator()
+                if isinstance(locator, NullLocator):
+                    continue
+                axis.set_ticks([v for v in locator() if low <= v <= high], minor=minor)
+
+
+def across(ax: Axes, axis: str, values: Sequence[float], **style: Any) -> None:
+    """
+    Draw lines across the whole axes at ``values`` of the data ``axis`` ('x' or 'y').
+
+    Like ``axhline``/``axvline`` for every value, as one LineCollection drawn
+    at the lines' zorder (a line artist costs as much to draw as the whole
+    collection); ``style`` goes to the collection (colors, linewidths, linestyles).
+    """
+    if not len(values):
+        return
+    if axis == 'y':
+        segments = [[(0.0, v), (1.0, v)] for v in values]
+        transform = ax.get_yaxis_transform()
+    else:
+        segments = [[(v, 0.0), (v, 1.0)] for v in values]
+        transform = ax.get_xaxis_transform()
+    ax.add_collection(LineCollection(segments, transform=transform, zorder=2, **style),
+                      autolim=False)
 
 
 def envelope(x: npt.ArrayLike, y: npt.ArrayLike,

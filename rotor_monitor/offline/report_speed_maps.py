@@ -94,17 +94,20 @@ def _campbell_overlay(ax: Axes, result: 'ReplayResult', rpm_range: tuple[float, 
     """Draw the predicted modes, order lines and critical speeds on an (rpm, Hz) axis."""
     camp = result.prediction.campbell
     low, high = rpm_range
-    # one collection per kind of line: a line artist each costs as much as the whole set
+    # one collection per kind of line (zorder of a line): an artist each costs as much as
+    # the whole set
     flexible = [mode for mode in camp.modes if mode.family != 'rigid']
     if flexible:
         ax.add_collection(LineCollection(
             [np.column_stack([camp.speeds_rpm, mode.frequency_hz]) for mode in flexible],
-            colors='white', linewidths=0.8, alpha=0.8, label='predicted modes'), autolim=False)
+            colors='white', linewidths=0.8, alpha=0.8, label='predicted modes', zorder=2),
+            autolim=False)
     orders = sorted({*camp.orders, *(result.store.orders if result.store else ())})
     if orders:
         ax.add_collection(LineCollection(
             [[(0.0, 0.0), (high, order * high / 60.0)] for order in orders], colors='cyan',
-            linewidths=0.6, linestyles='--', alpha=0.7, label='order lines'), autolim=False)
+            linewidths=0.6, linestyles='--', alpha=0.7, label='order lines', zorder=2),
+            autolim=False)
     for order in orders:
         ax.annotate(f'{order:g}x', (high, order * high / 60.0), color='cyan',
                     fontsize=7, xytext=(2, 0), textcoords='offset points', annotation_clip=True)
