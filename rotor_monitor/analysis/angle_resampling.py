@@ -26,9 +26,15 @@ def angle_integral(theta: np.ndarray, samples: np.ndarray) -> np.ndarray:
     Returns (n, n_channels) of the integral of the linearly interpolated
     signal (trapezoid), 0 at the first sample.
     """
-    d_theta = np.diff(theta)[:, None]
-    steps = 0.5 * (samples[1:] + samples[:-1]) * d_theta
-    return np.concatenate([np.zeros((1, samples.shape[1])), np.cumsum(steps, axis=0)])
+    out = np.empty(samples.shape)
+    out[0] = 0.0
+    steps = out[1:]
+    # In place, in the order of 0.5 * (a + b) * d_theta: one array instead of five.
+    np.add(samples[1:], samples[:-1], out=steps)
+    steps *= 0.5
+    steps *= np.diff(theta)[:, None]
+    np.cumsum(steps, axis=0, out=steps)
+    return out
 
 
 def integral_at(theta: np.ndarray, samples: np.ndarray, integral: np.ndarray,
@@ -40,11 +46,15 @@ def integral_at(theta: np.ndarray, samples: np.ndarray, integral: np.ndarray,
     :func:`angle_integral`; ``grid`` (m,) angles inside [theta[0], theta[-1]].
     Exact for the piecewise-linear signal (quadratic in each interval).
     """
-    k = np.clip(np.searchsorted(theta, grid, side='right') - 1, 0, theta.size - 2)
-    h = theta[k + 1] - theta[k]
-    s = (grid - theta[k])[:, None]
-    slope = (samples[k + 1] - samples[k]) / np.where(h > 0, h, 1.0)[:, None]
-    return integral[k] + samples[k] * s + 0.5 * slope * s * s
+    k = np.searchsorted(theta, grid, side='right') - 1
+    np.clip(k, 0, theta.size - 2, out=k)
+    start = theta[k]
+    h = theta[k + 1] - start
+    s = (grid - start)[:, None]
+    # np.take: far cheaper than fancy indexing of rows.
+    at_k = np.take(samples, k, axis=0)
+    slope = (np.take(samples, k + 1, axis=0) - at_k) / np.where(h > 0, h, 1.0)[:, None]
+    return np.take(integral, k, axis=0) + at_k * s + 0.5 * slope * s * s
 
 
 def resample_to_angle(theta: np.ndarray, samples: np.ndarray, grid: np.ndarray) -> np.ndarray:

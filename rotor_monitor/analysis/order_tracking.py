@@ -297,10 +297,14 @@ class OrderTracker:
             return out
         times, data = taken
         theta = self.angle.angle_at(times)
-        omega = self.angle.omega_at(times)
+        # The speed at the samples is linear between speed samples: when every kept speed
+        # sample is clearly fast enough (slack for rounding), so are the samples.
+        fast = float(self.angle.omega[:self.angle.size].min()) * RPM_PER_RAD_S > \
+            self.config.min_speed_rpm * (1.0 + 1e-9)
+        slow = None if fast else \
+            self.angle.omega_at(times) * RPM_PER_RAD_S < self.config.min_speed_rpm
         self.angle.trim(int(times[-1]))
-        slow = omega * RPM_PER_RAD_S < self.config.min_speed_rpm
-        if np.any(slow):
+        if slow is not None and np.any(slow):
             # Track only the part after the last slow sample; restart the angle grid there.
             last_slow = int(np.flatnonzero(slow)[-1])
             self._restart_angle()
@@ -421,7 +425,7 @@ class OrderTracker:
         n_ch = bins.shape[1]
         real, imag = self._projection
         # (width, n_windows, n_channels): one column per window and channel, one matrix product.
-        stacked = bins[starts + self._window_rows].reshape(width, starts.size * n_ch)
+        stacked = np.take(bins, starts + self._window_rows, axis=0).reshape(width, -1)
         amps = np.empty((self.orders.size, stacked.shape[1]), np.complex128)
         amps.real, amps.imag = real @ stacked, imag @ stacked
         amps = amps.reshape(self.orders.size, starts.size, n_ch)
