@@ -37,16 +37,18 @@ class SpeedRate:
 
     def append(self, stamp_ns: int, rpm: float) -> None:
         """Add one speed sample (stamps increasing); re-estimate the rate when due."""
-        if self._size == self._t.size:
-            keep = min(self._size // 2, self._size - int(np.searchsorted(
-                self._t[:self._size], stamp_ns - self.window_ns)))
-            self._t[:keep] = self._t[self._size - keep:self._size]
-            self._rpm[:keep] = self._rpm[self._size - keep:self._size]
-            self._size = keep
-        self._t[self._size] = stamp_ns
-        self._rpm[self._size] = rpm
-        self._size += 1
-        if self._estimated_ns is not None and stamp_ns - self._estimated_ns < self.update_ns:
+        size = self._size
+        if size == self._t.size:
+            keep = min(size // 2, size - int(np.searchsorted(
+                self._t[:size], stamp_ns - self.window_ns)))
+            self._t[:keep] = self._t[size - keep:size]
+            self._rpm[:keep] = self._rpm[size - keep:size]
+            size = keep
+        self._t[size] = stamp_ns
+        self._rpm[size] = rpm
+        self._size = size + 1
+        estimated_ns = self._estimated_ns
+        if estimated_ns is not None and stamp_ns - estimated_ns < self.update_ns:
             return
         first = int(np.searchsorted(self._t[:self._size], stamp_ns - self.window_ns))
         # A speed slower than one sample per window: the last two samples.

@@ -183,18 +183,20 @@ class AlarmReplay:
 
     def on_speed(self, sample: SpeedSample) -> None:
         """Feed one SpeedSample to the comparator and the coverage."""
-        c = self.coverage
-        c.mark(sample.stamp_ns)
+        stamp_ns, c = sample.stamp_ns, self.coverage
+        c.mark(stamp_ns)
         c.speed_samples += 1
         if c.speed_first_ns is None:
-            c.speed_first_ns = sample.stamp_ns
-        if self._last_speed_ns is not None and \
-                sample.stamp_ns - self._last_speed_ns > self._stale_ns:
-            c.speed_gaps.add(self._last_speed_ns, sample.stamp_ns)
-        out = self._collect(self.comparator.on_speed(sample))
+            c.speed_first_ns = stamp_ns
+        last_ns = self._last_speed_ns
+        if last_ns is not None and stamp_ns - last_ns > self._stale_ns:
+            c.speed_gaps.add(last_ns, stamp_ns)
+        out = self.comparator.on_speed(sample)
+        if out.events:
+            self._collect(out)
         if math.isfinite(reference_rpm(sample, self.settings.comparator.reference_shaft)):
-            self._last_speed_ns = sample.stamp_ns
-        c.speed_last_ns = sample.stamp_ns
+            self._last_speed_ns = stamp_ns
+        c.speed_last_ns = stamp_ns
         if self._dashboard is not None:
             self._dashboard.add(sample, out)
 
