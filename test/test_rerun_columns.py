@@ -27,6 +27,21 @@ def test_tensor_batch_is_what_rerun_builds_one_tensor_at_a_time(dtype, shapes, n
     assert got.equals(want)
 
 
+def test_a_change_of_dtype_sends_the_rows_so_far_first(tmp_path):
+    """Spectra that turn float32 mid-run: both kinds of rows arrive, each in its dtype."""
+    path = str(tmp_path / 'dtypes.rrd')
+    rec = rr.RecordingStream('test', recording_id='dtypes')
+    rec.set_sinks(rr.FileSink(path))
+    columns = ColumnBuffer(rec, rows=100)
+    for k in range(6):
+        columns.add('spectrum/x', BARS, k * S, np.full(3, k, np.float64 if k < 4 else np.float32))
+    columns.flush()
+    rec.flush()
+    rec.disconnect()
+    cells = [row[0]['buffer'] for row in rows(read_rrd(path)['/spectrum/x'], 'BarChart:values')]
+    assert sorted(cells) == [[float(k)] * 3 for k in range(6)]
+
+
 def test_tensor_batch_refuses_mixed_or_integer_dtypes():
     """One float dtype per batch: anything else is a one-line error naming the dtypes."""
     with pytest.raises(TypeError, match=r'float16.*float64'):
@@ -62,5 +77,6 @@ def test_bar_abscissa_goes_with_the_first_row_and_when_it_changes(tmp_path):
     assert axes == {0: list(axis), 6 * S: list(finer)}
     images = rows(got['/waterfall/x'], 'Tensor:data')
     assert sorted(row[0]['shape'][0] for row in images) == list(range(1, 11))
+    assert len(got['/waterfall/x']) == 3  # rows 4 a send: 4 + 4 + the 2 flushed
     assert {tuple(row[0]['names']) for row in images} == {('frame', 'frequency')}
     assert BARS([np.zeros(2)])[0].component_descriptor() == rr.BarChart.descriptor_values()

@@ -164,7 +164,13 @@ class ColumnBuffer:
 
     def add(self, entity: str, kind: Kind, stamp_ns: int, value: Any) -> None:
         """Add one row (``kind`` SCALAR, POINT, BARS or an image); send the entity's when due."""
-        entry = self._pending.setdefault(entity, (kind, [], [], [0]))
+        entry = self._pending.get(entity)
+        if entry is not None and isinstance(value, np.ndarray) and \
+                value.dtype != entry[2][0].dtype:
+            self.send(entity)  # one dtype per tensor column: the rows so far go first
+            entry = None
+        if entry is None:
+            entry = self._pending[entity] = (kind, [], [], [0])
         entry[1].append(stamp_ns)
         entry[2].append(value)
         entry[3][0] += value.size if isinstance(value, np.ndarray) else 1
