@@ -119,13 +119,18 @@ def _array(raw: bytes, pos: int, dtype: np.dtype) -> tuple[np.ndarray, int]:
     return np.frombuffer(raw, dtype, count, pos), end
 
 
+def _stamp_ns(raw: bytes) -> int:
+    """Return the header stamp (ns) of a message's CDR bytes."""
+    sec, nanosec = _STAMP.unpack_from(raw, _HEADER)
+    return sec * 1_000_000_000 + nanosec
+
+
 def _header(raw: bytes) -> tuple[int, str, int]:
     """Return (header stamp ns, frame_id, the offset after the header) of LE CDR bytes."""
     if raw[:2] != _LITTLE_ENDIAN:
         raise _Refused
-    sec, nanosec = _STAMP.unpack_from(raw, _HEADER)
     frame_id, pos = _string(raw, _HEADER + 8)
-    return sec * 1_000_000_000 + nanosec, frame_id, pos
+    return _stamp_ns(raw), frame_id, pos
 
 
 def _ends(raw: bytes, pos: int, pad: int) -> None:
@@ -143,8 +148,8 @@ class _Layout(NamedTuple):
     names: tuple[str, ...]
     counts: struct.Struct  # the position, velocity, effort counts, unpacked at names_end
     lengths: tuple[int, int, int]
-    position: int  # offset of the first position (and velocity) value
-    velocity: int
+    position: int  # offset of the first position value
+    velocity: int  # offset of the first velocity value
 
 
 _NAMES = _HEADER + 8  # offset of header.frame_id: frame_id and name follow the stamp
@@ -172,9 +177,8 @@ class _JointStates:
             layout = self._layout = self._parse(raw)
             if layout is None:
                 return None
-        sec, nanosec = _STAMP.unpack_from(raw, _HEADER)
         n_position, n_velocity, _ = layout.lengths
-        return speed_sample(sec * 1_000_000_000 + nanosec, layout.names,
+        return speed_sample(_stamp_ns(raw), layout.names,
                             np.frombuffer(raw, _F8, n_velocity, layout.velocity),
                             np.frombuffer(raw, _F8, n_position, layout.position), topic)
 
