@@ -263,8 +263,9 @@ class Comparator:
             analyzer = self._start_stream(block)
         end_ns = block.stamp_ns + block.duration_ns
         hold_ns = int(cfg.spectrum.nperseg * cfg.spectrum.averages * NS / block.sample_rate_hz)
-        for name in np.asarray(block.channels)[check.bad]:
-            self._suspect_until[str(name)] = end_ns + hold_ns
+        for name, bad in zip(block.channels, check.bad.tolist()):
+            if bad:
+                self._suspect_until[name] = end_ns + hold_ns
         frames = analyzer.feed(check.samples, block.stamp_ns)
         self.blocks_processed += 1
         self.samples_processed += check.samples.size

@@ -229,14 +229,16 @@ def pick_peaks(freqs_hz: np.ndarray, spectrum: np.ndarray, count: int = 8,
     (accurate to a small fraction of a bin).
     """
     lo, hi = band_hz
-    # The band only: what lies beyond it is not watched, and the search costs per bin.
-    first = max(int(freqs_hz.searchsorted(lo, side='left')) - 1, 0)
-    last = min(int(freqs_hz.searchsorted(hi, side='right')) + 1, spectrum.size)
+    # The band [inside, beyond) only, one bin either side: what lies beyond it is not
+    # watched, and the search costs per bin.
+    inside = int(freqs_hz.searchsorted(lo, side='left'))
+    beyond = int(freqs_hz.searchsorted(hi, side='right'))
+    first, last = max(inside - 1, 0), min(beyond + 1, spectrum.size)
     level = np.log10(np.maximum(spectrum[first:last], TINY))
     level *= 10.0
     idx, prominence = _prominent_peaks(level, prominence_db)
     freqs = freqs_hz[first:last]
-    idx_keep = (freqs[idx] >= lo) & (freqs[idx] <= hi)
+    idx_keep = (idx >= inside - first) & (idx < beyond - first)  # lo <= freqs[idx] <= hi
     idx, prominence = idx[idx_keep], prominence[idx_keep]
     idx = idx[np.argsort(prominence)[::-1][:count]]
     left, mid, right = level[idx - 1], level[idx], level[idx + 1]
