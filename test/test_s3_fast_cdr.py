@@ -311,6 +311,7 @@ def test_a_bag_reads_the_same_with_and_without_the_fast_decoders(tmp_path, monke
     writer.open()
     speed = writer.add_connection('/speed', JOINT_STATE, typestore=STORE)
     vibration = writer.add_connection('/vibration', TYPED, typestore=STORE)
+    legacy = writer.add_connection('/rig/vibration', POINT_CLOUD, typestore=STORE)
     t0 = 1_767_225_600 * 10**9
     for i in range(300):
         sec, nanosec = divmod(t0 + i * 10**7, 10**9)
@@ -323,10 +324,16 @@ def test_a_bag_reads_the_same_with_and_without_the_fast_decoders(tmp_path, monke
             block = typed_block(stamp=(sec, nanosec), units=('g', 'm/s^2') if i % 60 else
                                 ('m/s^2', 'm/s^2'))
             writer.write(vibration, t0 + i * 10**7, cdr(block, TYPED, 4 if i == 90 else 0))
+        if i % 40 == 5:  # older recordings: big-endian, rclpy-padded and broken clouds
+            block = cloud(big=i % 80 == 5, stamp=(sec, nanosec),
+                          frame_id='rig' if i == 205 else 'rig;sample_rate_hz=5120.0')
+            writer.write(legacy, t0 + i * 10**7, cdr(block, POINT_CLOUD, 4 * (i % 3)))
     writer.close()
     fast, slow = read_bag(path, monkeypatch, True), read_bag(path, monkeypatch, False)
     assert set(fast[1]['faults']) == {'rejected_message', 'undecodable_message',
                                       'time_backwards'}
+    assert fast[1]['messages_read']['/rig/vibration'] == 8
+    assert sum(isinstance(r, VibrationBlock) and r.frame_id == 'rig' for r in fast[0]) == 7
     assert_same_reading(fast, slow)
 
 
