@@ -333,7 +333,8 @@ def test_a_bag_reads_the_same_with_and_without_the_fast_decoders(tmp_path, monke
     assert set(fast[1]['faults']) == {'rejected_message', 'undecodable_message',
                                       'time_backwards'}
     assert fast[1]['messages_read']['/rig/vibration'] == 8
-    assert sum(isinstance(r, VibrationBlock) and r.frame_id == 'rig' for r in fast[0]) == 7
+    # 8 clouds: 3 with 8 bytes of padding (undecodable), 1 without a rate (rejected)
+    assert sum(isinstance(r, VibrationBlock) and r.frame_id == 'rig' for r in fast[0]) == 4
     assert_same_reading(fast, slow)
 
 
