@@ -20,6 +20,7 @@ from helpers import REPLAY_CONFIG as CONFIG
 from helpers import REPLAY_FS as FS
 from helpers import REPLAY_PERTURB as PERTURB
 from helpers import REPLAY_SETTINGS as SETTINGS
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
 import pytest
@@ -33,8 +34,10 @@ from rotor_monitor.offline.report_figures import (
     speed_alarm_figure,
     steady_phase,
 )
+from rotor_monitor.offline.report_layout import envelope
 from rotor_monitor.offline.report_speed_maps import cascade_figure, fill_gaps, order_map_figure
 from rotor_monitor.offline.report_summary import margin_band_rpm, plausibility_flags
+from rotor_monitor.offline.series import DecimatedSeries
 from rotor_monitor.sim.simulator import RigSimulator
 
 CHROMIUM = shutil.which('chromium') or shutil.which('chromium-browser')
@@ -246,3 +249,99 @@ def test_polar_plot_leaves_out_noise_phase():
     noise = np.exp(1j * rng.uniform(-math.pi, math.pi, 50))
     assert steady_phase(smooth, 30.0)[1:-1].all()
     assert steady_phase(noise, 30.0).mean() < 0.15
+
+
+def shown_texts(fig):
+    """Return the texts a drawn figure shows: tick labels in view, labels, titles, legends."""
+    texts = list(fig.texts)
+    for legend in fig.legends:
+        texts += legend.get_texts()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            texts += axis.get_ticklabels() + axis.get_ticklabels(minor=True)
+        texts += [ax.title, ax.xaxis.label, ax.yaxis.label]
+        if ax.get_legend() is not None:
+            texts += ax.get_legend().get_texts()
+        for t in ax.texts:  # annotations clipped to the axes are drawn only inside it
+            clipped = t.get_annotation_clip() and t.xycoords == 'data'
+            if not clipped or ax.bbox.contains(*ax.transData.transform(t.xy)):
+                texts.append(t)
+    return [t for t in texts if t.get_visible() and t.get_text()]
+
+
+@pytest.mark.slow
+def test_figures_fit_their_canvas_with_units_on_every_axis(written):
+    """
+    Laid out to their size (no tight crop): no text sticks out, every axis says its unit.
+
+    Tick labels, axis labels, titles, legends and the critical speeds' labels of
+    every report figure lie inside the canvas (the old figures relied on a crop
+    to the content: their legends hung off the figure); every speed, frequency,
+    displacement, phase and colour axis names its unit (an order has none).
+    """
+    result, _, _ = written
+    figures = {k: f for k, f in report.draw_figures(result).items() if f is not None}
+    assert set(figures) >= {'speed', 'campbell', 'cascade', '1x', 'polar', 'order_map'}
+    for key, fig in figures.items():
+        canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+        canvas.draw()
+        renderer = canvas.get_renderer()
+        texts = shown_texts(fig)
+        assert len(texts) > 10, key
+        for t in texts:
+            if t.get_wrap():  # wrapped to the figure when drawn
+                continue
+            box = t.get_window_extent(renderer)
+            assert box.x0 >= -1 and box.y0 >= -1 and box.x1 <= fig.bbox.width + 1 \
+                and box.y1 <= fig.bbox.height + 1, f'{key}: {t.get_text()!r} outside the figure'
+        for ax in fig.axes:
+            if ax.name == 'polar':
+                assert '(um peak)' in ax.get_title(), key
+                continue
+            rows = [t.get_text() for t in ax.get_yticklabels()]
+            named_rows = rows and not any(r.lstrip('-\u2212').replace('.', '').isdigit()
+                                          for r in rows)
+            dimensionless = ax.get_ylabel() == 'order'
+            assert named_rows or dimensionless or '(' in ax.get_ylabel(), \
+                f'{key}: y axis without a unit'
+        bottom = [ax for ax in fig.axes if ax.get_label() != '<colorbar>' and ax.name != 'polar'
+                  and ax.xaxis.get_ticklabels() and ax.xaxis.get_ticklabels()[0].get_visible()]
+        assert all('(' in ax.get_xlabel() for ax in bottom), f'{key}: x axis without a unit'
+
+
+@pytest.mark.slow
+def test_long_speed_series_is_drawn_with_at_most_two_points_per_pixel_column(written):
+    """4000 speed samples with a one-sample spike and dip: 2 points per pixel, both kept."""
+    result, _, _ = written
+    speed = DecimatedSeries(1)
+    first = result.coverage.first_ns
+    t_ns = first + np.linspace(0.0, result.duration_s * 1e9, speed.t.size).astype(np.int64)
+    rpm = np.linspace(500.0, 3300.0, t_ns.size)
+    rpm[1234], rpm[2345] = 3900.0, 50.0
+    speed.extend(t_ns, rpm[:, None])
+    assert speed.size == t_ns.size
+    fig = speed_alarm_figure(replace(result, speed=speed))
+    ax = fig.axes[0]
+    line = next(line for line in ax.lines if line.get_label() == 'reference speed')
+    columns = ax.get_position().width * fig.bbox.width
+    assert len(line.get_xdata()) <= 2 * columns + 2 < t_ns.size
+    assert line.get_ydata().max() == 3900.0 and line.get_ydata().min() == 50.0
+    assert np.all(np.diff(line.get_xdata()) > 0)
+
+
+def test_envelope_keeps_the_extremes_of_every_pixel_column():
+    """min/max per column in x order; a series shorter than 2 points per column unchanged."""
+    rng = np.random.default_rng(3)
+    x = np.sort(rng.uniform(0.0, 10.0, 20_000))
+    y = np.cumsum(rng.normal(size=x.size))
+    y[777] = 1e3
+    ex, ey = envelope(x, y, 300)
+    assert ex.size <= 600 and np.all(np.diff(ex) >= 0)
+    assert ey.max() == 1e3 and ey.min() == y.min()
+    column = np.minimum((ex - x[0]) / (x[-1] - x[0]) * 300, 299).astype(int)
+    every = np.minimum((x - x[0]) / (x[-1] - x[0]) * 300, 299).astype(int)
+    for k in (0, 17, 150, 299):
+        assert ey[column == k].max() == y[every == k].max()
+        assert ey[column == k].min() == y[every == k].min()
+    short_x, short_y = envelope(x[:600], y[:600], 300)
+    assert short_x is not None and np.array_equal(short_y, y[:600])

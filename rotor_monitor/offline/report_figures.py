@@ -127,8 +127,8 @@ def speed_alarm_figure(result: 'ReplayResult') -> Figure:
     ax, ax2 = fig.subplots(2, 1, sharex=True,
                            gridspec_kw={'height_ratios': [3, 1 + 0.15 * len(sources)]})
     t = run_seconds(result, t_ns) if t_ns.size else np.zeros(0)
-    t, speed = envelope(t, rpm[:, 0] if rpm.size else np.zeros(0), pixel_columns(ax))
-    ax.plot(t, speed, color='k', lw=1.2, label='reference speed')
+    speed = rpm[:, 0] if rpm.size else np.zeros(0)
+    speed_line, = ax.plot(t, speed, color='k', lw=1.2, label='reference speed')
     low, high = data_rpm(result)
     low = 0.0 if low < 0.5 * high else low
     op_min, op_max = result.prediction.campbell.operating_range_rpm
@@ -179,6 +179,7 @@ def speed_alarm_figure(result: 'ReplayResult') -> Figure:
         above = (label_rpm[-1] - high) / (high - low) * ax.get_position().height
         margins['top'] = max(margins['top'], above * fig.get_figheight() + 0.1)
         fig.subplots_adjust(**inch_margins(fig, 2, 1, **margins))
+    speed_line.set_data(*envelope(t, speed, pixel_columns(ax)))  # the layout is final
     end = result.duration_s
     for row, source in enumerate(sources):
         level_events = [e for e in result.events if e.source == source and e.kind == 'level']
@@ -220,8 +221,8 @@ def bode_figure(result: 'ReplayResult', order: float) -> Figure | None:
             if not rpm.size:
                 continue
             disp = displacement_amplitude(rpm, order, amplitude) * 1e6
-            amp_ax.plot(*envelope(rpm, disp, pixel_columns(amp_ax)), color=colour,
-                        ls=PASS_STYLE[direction], lw=0.9, label=f'{name} {direction}')
+            amp_ax.plot(rpm, disp, color=colour, ls=PASS_STYLE[direction], lw=0.9,
+                        label=f'{name} {direction}')
             if phase_known:
                 phase_ax.plot(rpm, np.degrees(np.angle(vector)), '.', color=colour, ms=1.5)
     rpm_range = data_rpm(result)
@@ -245,6 +246,9 @@ def bode_figure(result: 'ReplayResult', order: float) -> Figure | None:
                                                       units='inches'))
     margins['right'] = 0.1 + legend_width_in(fig, legend) + 0.1
     fig.subplots_adjust(**inch_margins(fig, 2, 1, **margins))
+    for line in amp_ax.lines:  # the layout is final: the tracks cut to the axes' pixels
+        rpm, disp = line.get_data()
+        line.set_data(*envelope(rpm, disp, pixel_columns(amp_ax)))
     phase_ax.set_ylabel('phase (deg)' + ('' if phase_known else ' - no tach angle'))
     phase_ax.set_xlabel('reference speed (rpm)')
     phase_ax.set_ylim(-180, 180)
