@@ -16,7 +16,8 @@ from rotor_model.assembly import build_model
 from rotor_model.config import load_config
 from rotor_model.modal import modes
 from rotor_model.results import CampbellResult, CriticalSpeed, TrackedMode
-from rotor_monitor.analysis.comparator import ComparatorConfig
+from rotor_monitor.alarms import ModelDriftConfig
+from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig
 from rotor_monitor.analysis.dsp import SpectrumConfig
 from rotor_monitor.ingest.block_assembler import BlockAssembler
 from rotor_monitor.ingest.can_codec import ChannelMap, RigCodec
@@ -343,3 +344,32 @@ def assert_converges(errors, meshes, min_order):
 def section(outer, inner=0.0):
     """Area (m^2), second moment (m^4) of a circular tube."""
     return (math.pi / 4 * (outer ** 2 - inner ** 2), math.pi / 64 * (outer ** 4 - inner ** 4))
+
+
+def drift_comparator():
+    """Return a comparator with short delays for drift tests."""
+    cfg = ComparatorConfig(
+        spectrum=SpectrumConfig(nperseg=2048, overlap=0.5, averages=4, band_hz=(10.0, 1000.0)),
+        drift=ModelDriftConfig(tolerance_pct=5.0, on_delay_s=2.0, off_delay_s=1.0))
+    return Comparator(cfg)
+
+
+def bad_data_run(comp):
+    """
+    Feed a run with NaN, clipped and flat blocks and a 1.2 s silence (STALE) to ``comp``.
+
+    Yields the ComparatorOutput list of each step (speed, block, clock tick).
+    """
+    comp.on_prediction(sample_prediction(48.0))
+    for k, (speed, block) in enumerate(resonance_blocks(90.0, 6.0, 1200.0)):
+        if k == 5:
+            block.samples = block.samples.copy()
+            block.samples[10, 0] = np.nan
+        if k == 8:
+            block.samples = np.clip(block.samples * 1e4, -490.3, 490.3)
+        if k == 11:
+            block.samples = np.zeros_like(block.samples)
+        if 14 <= k < 20:
+            yield [comp.tick(speed.stamp_ns)]
+            continue
+        yield [comp.on_speed(speed), comp.on_vibration(block), comp.tick(speed.stamp_ns)]

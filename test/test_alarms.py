@@ -1,5 +1,13 @@
 """Alarm state machines: delays, hysteresis, critical-speed approach/dwell/pass, health, drift."""
-from helpers import critical, RAD_S_PER_RPM, resonance_blocks, S, sample_prediction
+from helpers import (
+    bad_data_run,
+    critical,
+    drift_comparator,
+    RAD_S_PER_RPM,
+    resonance_blocks,
+    S,
+    sample_prediction,
+)
 import numpy as np
 import pytest
 from rotor_model.results import CampbellResult, TrackedMode
@@ -15,7 +23,6 @@ from rotor_monitor.alarms import (
     VibrationLevelMonitor,
 )
 from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig
-from rotor_monitor.analysis.dsp import SpectrumConfig
 from rotor_monitor.analysis.prediction import ModeTable
 from rotor_monitor.records import (
     AlarmStatus,
@@ -225,14 +232,6 @@ def test_first_out_marks_the_first_source():
     assert first.alert is None and first.danger is None
 
 
-def drift_comparator():
-    """Return a comparator with short delays for drift tests."""
-    cfg = ComparatorConfig(
-        spectrum=SpectrumConfig(nperseg=2048, overlap=0.5, averages=4, band_hz=(10.0, 1000.0)),
-        drift=ModelDriftConfig(tolerance_pct=5.0, on_delay_s=2.0, off_delay_s=1.0))
-    return Comparator(cfg)
-
-
 def test_model_drift_warns_naming_mode_and_error():
     """A resonance at 53 Hz against a predicted 48 Hz raises WARN naming mode 0 and +10 %."""
     comp = drift_comparator()
@@ -294,27 +293,6 @@ def test_bad_data_is_counted_and_never_trips_critical_speed():
     statuses = {s.source: s for s in comp.statuses()}
     assert statuses['critical_speed'].level == STALE
     assert statuses['sensor_health/de_z'].level == STALE
-
-
-def bad_data_run(comp):
-    """
-    Feed a run with NaN, clipped and flat blocks and a 1.2 s silence (STALE) to ``comp``.
-
-    Yields the ComparatorOutput list of each step (speed, block, clock tick).
-    """
-    comp.on_prediction(sample_prediction(48.0))
-    for k, (speed, block) in enumerate(resonance_blocks(90.0, 6.0, 1200.0)):
-        if k == 5:
-            block.samples = block.samples.copy()
-            block.samples[10, 0] = np.nan
-        if k == 8:
-            block.samples = np.clip(block.samples * 1e4, -490.3, 490.3)
-        if k == 11:
-            block.samples = np.zeros_like(block.samples)
-        if 14 <= k < 20:
-            yield [comp.tick(speed.stamp_ns)]
-            continue
-        yield [comp.on_speed(speed), comp.on_vibration(block), comp.tick(speed.stamp_ns)]
 
 
 def test_health_levels_kept_between_changes_equal_fresh_levels():

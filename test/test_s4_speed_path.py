@@ -7,14 +7,13 @@ and the Comparator compares only the levels a speed sample can move. Both
 are checked here against the full step on random speed histories (a
 monitor whose quiet steps are switched off) and by counting the work done.
 """
-from helpers import critical, RAD_S_PER_RPM, S, sample_prediction
+from helpers import bad_data_run, critical, drift_comparator, RAD_S_PER_RPM, S, sample_prediction
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 import numpy as np
 from rotor_monitor.alarms import CriticalSpeedConfig, CriticalSpeedMonitor
 from rotor_monitor.analysis.comparator import Comparator
 from rotor_monitor.records import OK, SpeedSample
-from test_alarms import bad_data_run, drift_comparator
 
 MS = 1_000_000
 
