@@ -5,9 +5,12 @@ The example rig's 1x critical speeds come from model_node; a simulated
 run-up through some of them must raise the critical-speed proximity alarm
 for each (recognised as a run-up pass, never a dwell trip), and a run that
 stays between the margins must raise none. Frames go over the python-can
-virtual bus at 2.5x real time with their sample-clock time stamps.
+virtual bus with their sample-clock time stamps, as fast as the monitor takes
+them (:func:`send_acknowledged`): every wait is on work done, never on the
+wall clock, so a loaded machine makes a run slower, not different.
 """
 import json
+import re
 import threading
 import time
 
@@ -16,14 +19,17 @@ from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from rotor_monitor.alarms import separation_pct
 from rotor_monitor.analysis.prediction import compute_prediction
 from rotor_monitor.cli import main as cli_main
-from rotor_monitor.commands.simulate import ingest_parameters, open_bus, send_frames
+from rotor_monitor.commands.demo import wait_for_progress
+from rotor_monitor.commands.simulate import ingest_parameters, open_bus
 from rotor_monitor.ingest.can_codec import RigCodec
-from rotor_monitor.ingest.pump import FINISHED
+from rotor_monitor.ingest.pump import FINISHED, IngestPump, RUNNING
 from rotor_monitor.records import ERROR, OK, STALE, WARN
 from rotor_monitor.ros import messages
 from rotor_monitor.ros.comparator_node import ComparatorNode
@@ -34,7 +40,11 @@ from rotor_monitor.sim.simulator import channel_map_for, RigSimulator, run_frame
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 RIG = config_path('example_rig.yaml')
-RATE = 2.5
+# A wait fails only when nothing it watches moved for this long (s): load only slows a run.
+IDLE_S = 60.0
+# How far (messages) the sender may run ahead of the monitor, well inside the topic queues
+# (SPEED_QOS 50): 60 frames hold ~10 tach frames, read and published by the ingest at once.
+MAX_BACKLOG = {'frames': 60, 'speed': 20, 'vibration': 10}
 
 
 @pytest.fixture(scope='module')
@@ -74,6 +84,61 @@ def bands(prediction):
     return sorted(out, key=lambda band: band[0])
 
 
+def backlog(ingest, comparator, sent):
+    """
+    Return what the monitor has not taken yet: {'frames', 'speed', 'vibration': count}.
+
+    The frames on the virtual bus that ``ingest`` has not read (of ``sent``), and the speed
+    samples and vibration blocks it published that ``comparator`` has not processed.
+    """
+    counters = ingest.pump.counters
+    return {'frames': sent - counters.frames,
+            'speed': counters.speed_samples - comparator.counters[messages.TOPIC_SPEED].received,
+            'vibration': counters.blocks - comparator.comparator.blocks_processed}
+
+
+def backlog_text(ingest, comparator, sent):
+    """Return the backlog in words, with what was sent and published (a failure message)."""
+    counters = ingest.pump.counters
+    return (f'behind by {backlog(ingest, comparator, sent)} after {sent} frames sent, '
+            f'{counters.speed_samples} speed samples and {counters.blocks} blocks published')
+
+
+def matched(end):
+    """Return whether a publisher or subscription has matched the other end of its topic."""
+    count = end.get_subscription_count if hasattr(end, 'get_subscription_count') else \
+        end.get_publisher_count
+    return count() > 0
+
+
+def progress(ingest, comparator):
+    """Return the counts that move while the monitor works (see :func:`backlog`)."""
+    return (ingest.pump.counters.frames, comparator.counters[messages.TOPIC_SPEED].received,
+            comparator.comparator.blocks_processed)
+
+
+def send_acknowledged(bus, frames, ingest, comparator):
+    """
+    Send ``frames`` with their sample-clock stamps from now on, as fast as the monitor takes them.
+
+    The sender waits while the monitor lags by more than MAX_BACKLOG, a part of each queue
+    (SPEED_QOS keeps 50 samples, VIBRATION_QOS 100 blocks; the oldest are dropped beyond), so
+    a loaded machine makes the run slower, never lossy. Fails when nothing moves for IDLE_S.
+    """
+    shift = time.time() - frames[0].timestamp
+
+    def caught_up(sent):
+        return all(n <= MAX_BACKLOG[k] for k, n in backlog(ingest, comparator, sent).items())
+
+    for sent, msg in enumerate(frames):
+        if not caught_up(sent):
+            assert wait_for_progress(lambda sent=sent: caught_up(sent),
+                                     lambda: progress(ingest, comparator), IDLE_S, poll_s=0.005), \
+                backlog_text(ingest, comparator, sent)
+        msg.timestamp += shift
+        bus.send(msg)
+
+
 def run_through_nodes(ros, simulator, profile, channel):
     """Run ``profile`` through model, ingest and comparator nodes; return what they said."""
     executor, thread, nodes = ros
@@ -81,8 +146,10 @@ def run_through_nodes(ros, simulator, profile, channel):
     model = ModelNode(namespace=channel, parameter_overrides=[
         Parameter('config', value=RIG), Parameter('orders', value=[1.0]),
         Parameter('n_modes', value=8)])
+    # The run goes as fast as the monitor takes it, so its stamps and the wall clock part:
+    # staleness (tested in test_nodes) must not cut the stays short.
     comparator = ComparatorNode(namespace=channel, parameter_overrides=[
-        Parameter('alarm_period_s', value=0.05)])
+        Parameter('alarm_period_s', value=0.05), Parameter('stale_timeout_s', value=600.0)])
     map_params = ingest_parameters(channel_map_for(simulator.config, 'ACCEL_FD', 4096.0))
     ingest = IngestNode(namespace=channel, parameter_overrides=[
         Parameter('channel', value=channel), Parameter('fd', value=True),
@@ -90,36 +157,43 @@ def run_through_nodes(ros, simulator, profile, channel):
     listener = rclpy.create_node('alarm_listener', namespace=channel)
     nodes.extend((model, comparator, ingest, listener))
     alarms = []
+    # ALARM_QOS with a deep history: a listener that is late to take them keeps every array.
     listener.create_subscription(DiagnosticArray, messages.TOPIC_ALARMS, alarms.append,
-                                 messages.ALARM_QOS)
+                                 QoSProfile(depth=10_000, history=messages.ALARM_QOS.history,
+                                            reliability=messages.ALARM_QOS.reliability,
+                                            durability=messages.ALARM_QOS.durability))
     for node in (model, comparator, ingest, listener):
         executor.add_node(node)
     thread.start()
-    end = time.monotonic() + 20.0
-    while comparator.comparator.prediction is None and time.monotonic() < end:
-        time.sleep(0.05)
-    assert comparator.comparator.prediction is not None, 'no prediction reached the comparator'
+    # Before the first frame: the ingest's bus must be open (a virtual bus delivers a frame
+    # only to the buses open when it is sent) and its topics matched (a sample published
+    # before is lost).
+    data = [ingest.speed_pub, ingest.vibration_pub] + [
+        s for s in comparator.subscriptions
+        if s.topic_name.rsplit('/', 1)[-1] in (messages.TOPIC_SPEED, messages.TOPIC_VIBRATION)]
+    assert wait_for_progress(
+        lambda: comparator.comparator.prediction is not None and ingest.pump.state == RUNNING
+        and all(matched(end) for end in data),
+        lambda: (comparator.comparator.prediction is None, ingest.pump.state),
+        IDLE_S), 'no prediction reached the comparator, or the ingest is not ready'
     run = simulator.synthesize(profile)
     codec = RigCodec.from_file(config_path('rig.dbc'),
                                channel_map_for(simulator.config, 'ACCEL_FD', 4096.0))
     frames = run_frames(run, codec, 0.0, simulator.config)
+    speed = comparator.counters[messages.TOPIC_SPEED]
     bus = open_bus(f'virtual:{channel}')
     try:
-        assert send_frames(bus, frames, RATE) == len(frames)
-        # Wait on work done, not on wall time: a loaded machine only makes this slower.
-        end = time.monotonic() + 120.0
-        while time.monotonic() < end and not (
-                ingest.pump.counters.frames >= len(frames)
-                and comparator.comparator.blocks_processed >= ingest.pump.counters.blocks > 0):
-            time.sleep(0.05)
+        send_acknowledged(bus, frames, ingest, comparator)
+        assert wait_for_progress(
+            lambda: not any(backlog(ingest, comparator, len(frames)).values()),
+            lambda: progress(ingest, comparator), IDLE_S), \
+            backlog_text(ingest, comparator, len(frames))
     finally:
         bus.shutdown()
-    assert ingest.pump.counters.frames >= len(frames), 'ingest did not read every frame'
-    # The next alarms heartbeat (alarm_period_s 0.05) carries the final state.
+    assert speed.received == ingest.pump.counters.speed_samples, 'speed samples were lost'
+    # The next alarms heartbeats (alarm_period_s 0.05) carry the final state.
     seen = len(alarms)
-    end = time.monotonic() + 10.0
-    while len(alarms) < seen + 2 and time.monotonic() < end:
-        time.sleep(0.05)
+    assert wait_for_progress(lambda: len(alarms) >= seen + 2, lambda: len(alarms), IDLE_S)
     statuses = [s for msg in alarms for s in messages.decode_alarms(msg)[1]
                 if s.source == 'critical_speed']
     return model.prediction, statuses, ingest.pump.counters, comparator.comparator
@@ -161,8 +235,23 @@ def test_run_between_the_margins_raises_no_proximity_alarm(ros, simulator):
     assert not events
 
 
-def test_demo_runs_to_the_end_and_writes_the_dashboard(dds_env, tmp_path, capsys):
-    """``rotor-monitor demo`` (short, 4x): critical speeds, live alarms, demo.rrd, exit 0."""
+def test_demo_runs_to_the_end_and_writes_the_dashboard(dds_env, tmp_path, capsys,
+                                                       monkeypatch):
+    """
+    ``rotor-monitor demo`` (short, 4x): critical speeds, live alarms, demo.rrd, exit 0.
+
+    The ingest reads the bus slower than the sender sends (as on a loaded PC, where the
+    nodes lag the simulator by seconds): the demo must still analyse every frame it sent
+    before it ends (it used to stop 1.5 s after the last frame, whatever was left).
+    """
+    read = IngestPump.step
+
+    def lagging(pump, timeout=0.1, batch=256):
+        more = read(pump, timeout, 64)
+        time.sleep(0.08)  # 2512 frames in 64-frame steps: ~3 s of reading a 1 s send
+        return more
+
+    monkeypatch.setattr(IngestPump, 'step', lagging)
     rrd = tmp_path / 'demo.rrd'
     bag, report = tmp_path / 'demo_bag', tmp_path / 'demo_report'
     args = ['demo', '--profile', 'runup:800:1700:4s', '--rate', '4', '--rrd', str(rrd),
@@ -173,6 +262,10 @@ def test_demo_runs_to_the_end_and_writes_the_dashboard(dds_env, tmp_path, capsys
     assert 'Predicted critical speeds' in out and 'critical_speed at' in out
     assert 'EVENT run-up through critical speed' in out
     assert '0 dropped, 0 gaps' in out and rrd.stat().st_size > 0
+    sent = int(re.search(r'Run-up: (\d+) CAN frames', out).group(1))
+    done = re.search(r'Done: (\d+) frames ingested .*?, (\d+) vibration blocks, (\d+) analysed',
+                     out)
+    assert int(done.group(1)) == sent and done.group(2) == done.group(3) != '0', done.group(0)
     # The post-test replay of the saved bus traffic: the report of the run.
     assert (bag / 'metadata.yaml').is_file() and (report / 'report.html').is_file()
     with open(report / 'summary.json') as stream:
@@ -197,7 +290,7 @@ def test_ingest_node_replays_a_log_with_sim_time_and_reports_health(ros, simulat
         '--ros-args', '--params-file', config_path('ingest_node.yaml')], parameter_overrides=[
         Parameter('source', value='auto'), Parameter('path', value=str(path)),
         Parameter('replay_rate', value=0.0), Parameter('publish_clock', value=True),
-        Parameter('diagnostics_period', value=0.2), Parameter('start_delay', value=1.5)])
+        Parameter('diagnostics_period', value=0.2), Parameter('autostart', value=False)])
     listener = rclpy.create_node('log_listener', namespace='e2e_log')
     got = {'vibration': [], 'clock': [], 'diagnostics': []}
     listener.create_subscription(messages.topic_class(messages.TOPIC_VIBRATION),
@@ -209,11 +302,18 @@ def test_ingest_node_replays_a_log_with_sim_time_and_reports_health(ros, simulat
     for node in nodes:
         executor.add_node(node)
     thread.start()
-    end = time.monotonic() + 20.0
-    while not (ingest.pump.done and got['diagnostics'] and
-               'finished' in got['diagnostics'][-1].status[0].message) and \
-            time.monotonic() < end:
-        time.sleep(0.05)
+    # A replay as fast as possible starts once this listener is matched (not after a delay).
+    assert wait_for_progress(lambda: all(
+        publisher.get_subscription_count() for publisher in (
+            ingest.vibration_pub, ingest.clock_pub, ingest.diagnostics_pub)),
+        lambda: None, IDLE_S), 'the listener did not match the ingest topics'
+    assert ingest.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    ingest.trigger_activate()
+    assert wait_for_progress(
+        lambda: ingest.pump.done and got['diagnostics'] and
+        'finished' in got['diagnostics'][-1].status[0].message,
+        lambda: (ingest.pump.counters.frames, len(got['vibration']), len(got['diagnostics'])),
+        IDLE_S)
     assert ingest.pump.state == FINISHED and ingest.params['block_size'] == 1024
     samples = sum(messages.decode_vibration(m).samples.shape[0] for m in got['vibration'])
     assert samples == (run.t_s.size // 31) * 31

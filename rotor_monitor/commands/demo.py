@@ -26,7 +26,10 @@ and the sender keeps its stamps within :data:`DEMO_MAX_LAG_S` of the wall
 clock (it catches up by sending at once, and further behind it moves the
 run on: a pause, see :func:`~rotor_monitor.commands.simulate.send_frames`), so
 a loaded machine's lag is not reported as stale data, and stale data is
-not hidden either. The summary says how late the sending ran and how often
+not hidden either. After the last frame the demo waits for the monitor to
+work through what was sent (:func:`wait_for_progress`: done, or nothing
+moved for :data:`DEMO_IDLE_S`), never for a fixed time: on a loaded PC the
+nodes lag the sender. The summary says how late the sending ran and how often
 it moved on, how old the analysed data was, and every STALE period (count,
 total, longest) of each source after its data had come.
 """
@@ -38,7 +41,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, TextIO, TYPE_CHECKING
+from typing import Any, Callable, TextIO, TYPE_CHECKING
 
 if TYPE_CHECKING:  # the command imports its heavy parts when it runs
     import can
@@ -63,6 +66,9 @@ DEMO_STALE_TIMEOUT_S = 3.0
 # Further behind, the sender moves the run on (a pause) instead of sending old stamps: a third
 # of the stale timeout leaves room for a vibration block's length and the monitor's own delay.
 DEMO_MAX_LAG_S = DEMO_STALE_TIMEOUT_S / 3.0
+# After the run, the demo gives up waiting for the monitor once nothing it counts (frames
+# ingested, blocks analysed, speed samples received, alarms shown) moved for this long.
+DEMO_IDLE_S = 10.0
 
 
 def register(subparsers: Any) -> None:
@@ -96,8 +102,9 @@ def display_available() -> bool:
         not os.environ.get('CI')
 
 
-def print_critical_speeds(prediction: 'Prediction', out: TextIO = sys.stdout) -> None:
+def print_critical_speeds(prediction: 'Prediction', out: TextIO | None = None) -> None:
     """Print the predicted critical speeds as a table (rpm, Hz, order, mode, margins)."""
+    out = sys.stdout if out is None else out  # at the call: a redirected stdout is used
     print(f'Predicted critical speeds of {prediction.rig!r} '
           f'({len(prediction.critical_speeds)}):', file=out)
     print(f'  {"rpm":>7} {"Hz":>7} {"order":>5}  {"mode":<24} {"req. margin %":>13}',
@@ -107,6 +114,26 @@ def print_critical_speeds(prediction: 'Prediction', out: TextIO = sys.stdout) ->
         print(f'  {c.rpm:7.0f} {c.frequency_hz:7.1f} {c.order:5g}  {mode:<24} '
               f'{c.required_margin_pct:13.1f}', file=out)
     out.flush()
+
+
+def wait_for_progress(done: Callable[[], bool], progress: Callable[[], object],
+                      idle_s: float = DEMO_IDLE_S, poll_s: float = 0.05) -> bool:
+    """
+    Wait until ``done()``; give up once ``progress()`` stayed the same for ``idle_s`` s.
+
+    ``progress`` returns anything comparable (e.g. a tuple of counts) that
+    changes while the work goes on, so a slow machine only makes this
+    slower. Returns ``done()`` at the end.
+    """
+    last, since = progress(), time.monotonic()
+    while not done():
+        time.sleep(poll_s)
+        now, current = time.monotonic(), progress()
+        if current != last:
+            last, since = current, now
+        elif now - since > idle_s:
+            break
+    return done()
 
 
 def check_outputs(args: argparse.Namespace) -> None:
@@ -143,9 +170,16 @@ def handler(args: argparse.Namespace) -> int:
         Pacing,
         send_frames,
     )
+    from rotor_monitor.ingest.pump import RUNNING
     from rotor_monitor.ros.comparator_node import ComparatorNode
     from rotor_monitor.ros.ingest_node import IngestNode
-    from rotor_monitor.ros.messages import OVERALL_QOS, stamp_to_ns, TOPIC_OVERALL
+    from rotor_monitor.ros.messages import (
+        OVERALL_QOS,
+        stamp_to_ns,
+        TOPIC_OVERALL,
+        TOPIC_SPEED,
+        TOPIC_VIBRATION,
+    )
     from rotor_monitor.ros.model_node import ModelNode
     from rotor_monitor.sim.simulator import run_frames
 
@@ -193,9 +227,17 @@ def handler(args: argparse.Namespace) -> int:
         for node in nodes:
             executor.add_node(node)
         threading.Thread(target=executor.spin, daemon=True).start()
-        end = time.monotonic() + 30.0
-        while comparing.comparator.prediction is None and time.monotonic() < end:
-            time.sleep(0.05)
+        # Before the first frame: the prediction, the ingest's bus open (a virtual bus gives a
+        # frame only to the buses open when it is sent) and the data topics matched at both
+        # ends (a message published before is lost): on a loaded PC these take seconds.
+        data = (TOPIC_SPEED, TOPIC_VIBRATION)
+        subscriptions = [s for s in comparing.subscriptions
+                         if s.topic_name.rsplit('/', 1)[-1] in data]
+        wait_for_progress(
+            lambda: comparing.comparator.prediction is not None and ingest.pump is not None
+            and ingest.pump.state == RUNNING
+            and all(p.get_subscription_count() for p in (ingest.speed_pub, ingest.vibration_pub))
+            and all(s.get_publisher_count() for s in subscriptions), lambda: None, idle_s=30.0)
         frames = run_frames(run, codec, 0.0, simulator.config)
         print(f'Run-up: {len(frames)} CAN frames over '
               f'{run.profile.duration_s / max(args.rate, 1e-9):.0f} s on virtual bus '
@@ -207,10 +249,19 @@ def handler(args: argparse.Namespace) -> int:
             sent = send_frames(bus, frames, args.rate, max_lag_s=DEMO_MAX_LAG_S, pacing=pacing)
         finally:
             bus.shutdown()
-        time.sleep(1.5)
-        board.finish()
         counters = ingest.pump.counters
         comparator = comparing.comparator
+        speed = comparing.counters[TOPIC_SPEED]
+        # The nodes work through the sent frames at their own pace (on a loaded PC they lag
+        # the sender by seconds): wait until all is analysed, then for the alarms after that.
+        wait_for_progress(
+            lambda: counters.frames >= sent and comparator.blocks_processed >= counters.blocks
+            and speed.received >= counters.speed_samples,
+            lambda: (counters.frames, comparator.blocks_processed, speed.received))
+        analysed_ns = time.time_ns()
+        wait_for_progress(lambda: (board.last_stamp_ns or 0) > analysed_ns,
+                          lambda: board.last_stamp_ns)
+        board.finish()
     finally:
         executor.shutdown()
         for node in reversed(nodes):
@@ -218,7 +269,8 @@ def handler(args: argparse.Namespace) -> int:
         rclpy.try_shutdown()
     print(f'\nDone: {counters.frames} frames ingested ({counters.dropped} dropped, '
           f'{counters.sequence_gaps} gaps), {counters.blocks} vibration blocks, '
-          f'{comparator.blocks_processed} analysed; {board.changes} alarm level changes.')
+          f'{comparator.blocks_processed} analysed, {counters.speed_samples} speed samples, '
+          f'{speed.received} analysed; {board.changes} alarm level changes.')
     print(f'Timing: the simulator {pacing.text()}; the monitor analysed data up to '
           f'{age["max_s"]:.1f} s old (analysis window centre to wall clock); stale timeout '
           f'{DEMO_STALE_TIMEOUT_S:g} s.')
