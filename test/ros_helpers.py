@@ -91,10 +91,21 @@ def write_params(tmp_path):
     return path
 
 
+# The least lifetime (s) of a child `up`: its --duration only keeps a child from outliving a
+# test that died (every test terminates its child); a loaded machine may take minutes.
+CHILD_MIN_LIFETIME_S = 600
+
+
 def start_up(tmp_path, namespace, duration_s, *extra):
-    """Start `rotor-monitor up` on the example rig in a child process under ``namespace``."""
+    """
+    Start `rotor-monitor up` on the example rig in a child process under ``namespace``.
+
+    It runs ``duration_s`` but at least CHILD_MIN_LIFETIME_S, so it never ends under a test
+    that is slow because the machine is loaded; the test terminates it.
+    """
+    lifetime = max(duration_s, CHILD_MIN_LIFETIME_S)
     return subprocess.Popen(
         [sys.executable, '-m', 'rotor_monitor.cli', 'up', '--config', RIG, '--namespace',
-         namespace, '--duration', str(duration_s), '--params-file', str(write_params(tmp_path)),
+         namespace, '--duration', str(lifetime), '--params-file', str(write_params(tmp_path)),
          *extra], cwd=ROOT, env=dict(os.environ), stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT, text=True)

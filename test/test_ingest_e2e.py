@@ -258,9 +258,10 @@ def test_demo_runs_to_the_end_and_writes_the_dashboard(dds_env, tmp_path, capsys
             '--no-viewer', '--bag', str(bag), '--report', str(report)]
     status = cli_main(args)
     out = capsys.readouterr().out
+    said = [line for line in out.splitlines() if line.startswith(('[', 'Done', 'Timing'))]
     assert status == 0
-    assert 'Predicted critical speeds' in out and 'critical_speed at' in out
-    assert 'EVENT run-up through critical speed' in out
+    assert 'Predicted critical speeds' in out and 'critical_speed at' in out, said
+    assert 'EVENT run-up through critical speed' in out, said
     assert '0 dropped, 0 gaps' in out and rrd.stat().st_size > 0
     sent = int(re.search(r'Run-up: (\d+) CAN frames', out).group(1))
     done = re.search(r'Done: (\d+) frames ingested .*?, (\d+) vibration blocks, (\d+) analysed',
