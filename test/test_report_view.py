@@ -34,7 +34,7 @@ from rotor_monitor.offline.report_figures import (
     speed_alarm_figure,
     steady_phase,
 )
-from rotor_monitor.offline.report_layout import envelope
+from rotor_monitor.offline.report_layout import envelope, inch_margins, MIN_CELLS, report_figure
 from rotor_monitor.offline.report_speed_maps import cascade_figure, fill_gaps, order_map_figure
 from rotor_monitor.offline.report_summary import margin_band_rpm, plausibility_flags
 from rotor_monitor.offline.series import DecimatedSeries
@@ -345,3 +345,17 @@ def test_envelope_keeps_the_extremes_of_every_pixel_column():
         assert ey[column == k].min() == y[every == k].min()
     short_x, short_y = envelope(x[:600], y[:600], 300)
     assert short_x is not None and np.array_equal(short_y, y[:600])
+
+
+def test_margins_wider_than_the_figure_leave_the_axes_their_share():
+    """A 10 in left margin on a 12 in figure: margins shrink, the axes keep MIN_CELLS."""
+    fig = report_figure(12.0, 5.0)
+    grid = inch_margins(fig, 2, 1, left=1.0, right=0.5, top=0.4, bottom=0.6, hgap=0.5)
+    assert grid['left'] == pytest.approx(1.0 / 12) and grid['right'] == pytest.approx(1 - 0.5 / 12)
+    assert grid['hspace'] == pytest.approx(0.5 / ((5.0 - 1.5) / 2))
+    wide = inch_margins(fig, 2, 1, left=10.0, right=2.0, top=0.4, bottom=0.6, hgap=0.5)
+    assert wide['right'] - wide['left'] == pytest.approx(MIN_CELLS)
+    assert wide['left'] == pytest.approx((1 - MIN_CELLS) * 10.0 / 12.0)
+    fig.subplots_adjust(**wide)
+    fig.subplots(2, 1)
+    fig.canvas.draw()

@@ -28,6 +28,8 @@ import numpy.typing as npt
 
 # Dots per inch of the report's PNGs (the page shows them at their pixel size).
 DPI = 90
+# The least share of a figure's width (height) its axes keep whatever the margins ask for.
+MIN_CELLS = 0.25
 
 
 def report_figure(width_in: float, height_in: float) -> Figure:
@@ -37,6 +39,21 @@ def report_figure(width_in: float, height_in: float) -> Figure:
     return fig
 
 
+def _fitted(size: float, cells: int, edges: tuple[float, float],
+            gap: float) -> tuple[float, float, float, float]:
+    """
+    Return (low edge, high edge, gap, cell) in inches along one side of a figure.
+
+    The margins and gaps shrink in proportion when they would leave the cells
+    less than MIN_CELLS of ``size`` (a long sensor name or legend cuts text
+    instead of failing the report).
+    """
+    room = edges[0] + edges[1] + (cells - 1) * gap
+    scale = min(1.0, (1.0 - MIN_CELLS) * size / room) if room > 0 else 1.0
+    low, high, gap = edges[0] * scale, edges[1] * scale, gap * scale
+    return low, high, gap, (size - low - high - (cells - 1) * gap) / cells
+
+
 def inch_margins(fig: Figure, nrows: int, ncols: int, *, left: float, right: float,
                  top: float, bottom: float, hgap: float = 0.0,
                  wgap: float = 0.0) -> dict[str, float]:
@@ -44,15 +61,11 @@ def inch_margins(fig: Figure, nrows: int, ncols: int, *, left: float, right: flo
     Return the ``Figure.subplots_adjust`` arguments of a grid with margins and gaps in inches.
 
     ``nrows`` x ``ncols`` equal cells (the gaps between rows ``hgap``, between
-    columns ``wgap``, in inches).
+    columns ``wgap``, in inches); see :func:`_fitted` for margins too wide.
     """
     width, height = fig.get_size_inches()
-    cell_w = (width - left - right - (ncols - 1) * wgap) / ncols
-    cell_h = (height - top - bottom - (nrows - 1) * hgap) / nrows
-    if cell_w <= 0 or cell_h <= 0:
-        raise ValueError(f'figure {width:g} x {height:g} in is too small for its margins '
-                         f'(left {left:.2f}, right {right:.2f}, top {top:.2f}, '
-                         f'bottom {bottom:.2f} in)')
+    left, right, wgap, cell_w = _fitted(width, ncols, (left, right), wgap)
+    bottom, top, hgap, cell_h = _fitted(height, nrows, (bottom, top), hgap)
     return {'left': left / width, 'right': 1.0 - right / width, 'top': 1.0 - top / height,
             'bottom': bottom / height, 'hspace': hgap / cell_h, 'wspace': wgap / cell_w}
 
@@ -68,12 +81,10 @@ def panel_rects(fig: Figure, n: int, ncols: int, *, left: float, right: float, t
     """
     nrows = -(-n // ncols)
     width, height = fig.get_size_inches()
-    grid = inch_margins(fig, nrows, ncols, left=left, right=right, top=top, bottom=bottom,
-                        hgap=hgap, wgap=wgap)
-    cell_w = (width - left - right - (ncols - 1) * wgap) / ncols
-    cell_h = (height - top - bottom - (nrows - 1) * hgap) / nrows
-    return [(grid['left'] + (k % ncols) * (cell_w + wgap) / width,
-             grid['top'] - ((k // ncols) * (cell_h + hgap) + cell_h) / height,
+    left, _, wgap, cell_w = _fitted(width, ncols, (left, right), wgap)
+    _, top, hgap, cell_h = _fitted(height, nrows, (bottom, top), hgap)
+    return [((left + (k % ncols) * (cell_w + wgap)) / width,
+             1.0 - (top + (k // ncols) * (cell_h + hgap) + cell_h) / height,
              cell_w / width, cell_h / height) for k in range(n)]
 
 
