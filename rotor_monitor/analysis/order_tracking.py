@@ -129,9 +129,12 @@ class OrderTracker:
     OrderTrackerOutput. ``orders`` (n_orders,) the tracked orders;
     ``reference_shaft`` the JointState name ('' = first entry);
     ``min_chunk`` pending samples a speed sample waits for before it
-    resamples (vibration blocks always do). State is bounded: time
-    samples wait only until the speed covers them, the angle buffer holds
-    at most one order spectrum.
+    resamples; ``resample_samples`` pending samples a vibration block
+    waits for (0: every block resamples, the live latency; an offline
+    caller sets more, fewer and larger resampling calls, and ends with
+    :meth:`flush`). State is bounded: time samples wait only until the
+    speed covers them (and up to ``resample_samples``), the angle buffer
+    holds at most one order spectrum.
     """
 
     # Time-domain state, set by _restart_stream: pending samples not yet covered by speed,
@@ -156,6 +159,7 @@ class OrderTracker:
                               f'of samples_per_rev={config.samples_per_rev}')
         self.reference_shaft = reference_shaft
         self.min_chunk = 2048
+        self.resample_samples = 0
         self.angle = ShaftAngle(config.max_speed_gap_s)
         self.gain = boxcar_gain(self.orders, config.samples_per_rev)
         self.channels: tuple[str, ...] = ()
@@ -163,8 +167,7 @@ class OrderTracker:
         self.counters = {'points': 0, 'spectra': 0, 'restarts': 0, 'dropped_samples': 0}
         self._rate_rpm_s = 0.0
         self._last_point: tuple[int, float] | None = None
-        # Sample time offsets (ns) of the current rate (Hz), built on first use.
-        self._offsets_ns: tuple[float, np.ndarray] | None = None
+        self._offsets_ns: tuple[float, np.ndarray] | None = None  # (rate Hz, offsets ns)
         # The order amplitudes of a point window are linear in its angle bins: their matrix
         # (real and imaginary part, (n_orders, width)) once, from the identity.
         width = config.revolutions * config.samples_per_rev
@@ -174,8 +177,11 @@ class OrderTracker:
                                       self.orders, config.window)
         self._projection = (np.ascontiguousarray(projection.real),
                             np.ascontiguousarray(projection.imag))
-        # Order axis of a spectrum (read-only, shared) and its box-car gain, from the first one.
-        self._spectrum_axis: tuple[np.ndarray, np.ndarray] | None = None
+        self._spectrum_axis: tuple[np.ndarray, np.ndarray] | None = None  # (orders, gain)
+        # What a speed sample resampled (resample_samples > 0), for the next call's output.
+        self._held = OrderTrackerOutput()
+        # Speed coverage (ns) at the last vibration block: what a later resampling may take.
+        self._cover_ns: int | None = None
         self._restart_stream()
 
     # -- inputs -----------------------------------------------------------
@@ -184,10 +190,11 @@ class OrderTracker:
         if not math.isfinite(self.record_speed(sample)):
             return OrderTrackerOutput()
         # Resample in chunks, not per speed sample: the per-call cost dominates small chunks.
+        out = self._take_held()
         if self._pending_n and (sample.stamp_ns - self._pending_start) * self.fs >= \
                 self.min_chunk * NS:
-            return self._advance()
-        return OrderTrackerOutput()
+            self._advance(out, self.angle.end_ns)
+        return out
 
     def record_speed(self, sample: SpeedSample) -> float:
         """
@@ -207,7 +214,13 @@ class OrderTracker:
         if not math.isfinite(omega):
             return omega
         position = math.nan if sample.position_rad is None else float(sample.position_rad[i])
-        if self.angle.append(int(sample.stamp_ns), omega, position):
+        angle, last_ns = self.angle, self.angle.end_ns
+        if self.resample_samples and self._pending_n and last_ns is not None and (
+                angle.size == angle.t.size or sample.stamp_ns - last_ns > angle.max_gap_ns):
+            # The record would forget (full: its older half) or restart (gap) the speed the
+            # pending samples need: resample them first.
+            self._advance(self._held, self._cover_ns)
+        if angle.append(int(sample.stamp_ns), omega, position):
             self._restart_angle()
         return omega
 
@@ -217,10 +230,13 @@ class OrderTracker:
         if not n:
             return OrderTrackerOutput()
         fs = float(block.sample_rate_hz)
-        if tuple(block.channels) != self.channels or fs != self.fs:
+        out = self._take_held()
+        new_stream = tuple(block.channels) != self.channels or fs != self.fs
+        if new_stream or (self._next_ns is not None and
+                          abs(block.stamp_ns - self._next_ns) > 1.5 * NS / fs):
+            if self._pending_n and self.resample_samples:
+                self._advance(out, self._cover_ns)  # what the last block had covered first
             self.channels, self.fs = tuple(block.channels), fs
-            self._restart_stream()
-        elif self._next_ns is not None and abs(block.stamp_ns - self._next_ns) > 1.5 * NS / fs:
             self._restart_stream()
         samples = np.array(block.samples, dtype=np.float64)
         bad = ~np.isfinite(samples)
@@ -231,8 +247,12 @@ class OrderTracker:
         self._pending.append(samples)
         self._pending_n += n
         self._next_ns = int(block.stamp_ns) + int(round(n * NS / fs))
-        out = self._advance()
         limit = int(fs * 2 * self.config.max_speed_gap_s)
+        # A block resamples what the speed covers by its arrival, now or (resample_samples)
+        # in a later call: the same samples.
+        self._cover_ns = self.angle.end_ns
+        if self._pending_n >= min(self.resample_samples, limit // 2):
+            self._advance(out, self._cover_ns)
         if self._pending_n > limit:
             # No speed for this long: the samples can never be tracked; keep memory bounded.
             data = np.concatenate(self._pending)
@@ -242,7 +262,18 @@ class OrderTracker:
             self.counters['dropped_samples'] += excess
         return out
 
+    def flush(self) -> OrderTrackerOutput:
+        """Resample the pending samples the speed covered at the last block (end of a bag)."""
+        out = self._take_held()
+        self._advance(out, self._cover_ns)
+        return out
+
     # -- state ------------------------------------------------------------
+    def _take_held(self):
+        """Return what speed samples resampled since the last call (a fresh output)."""
+        held, self._held = self._held, OrderTrackerOutput()
+        return held
+
     def _restart_stream(self):
         """Drop time and angle samples (new stream, gap or channel change)."""
         self._pending, self._pending_n, self._pending_start = [], 0, 0
@@ -259,16 +290,16 @@ class OrderTracker:
         self._origin_ns = None
         self._bins, self._bin_times, self._offsets = [], [], [0, 0]
 
-    def _take_covered(self):
-        """Pop the pending time samples the speed record covers: (times_ns, samples) or None."""
-        if not self._pending_n or not self.angle.size:
+    def _take_covered(self, until_ns):
+        """Pop the pending samples the speed covers up to ``until_ns``: (times_ns, samples)."""
+        if not self._pending_n or not self.angle.size or until_ns is None:
             return None
         dt = NS / self.fs
         start = self._pending_start
         times = start + self._sample_offsets(self._pending_n)
         data = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
         early = int(np.searchsorted(times, self.angle.start_ns, side='left'))
-        covered = int(np.searchsorted(times, self.angle.end_ns, side='right'))
+        covered = int(np.searchsorted(times, min(until_ns, self.angle.end_ns), side='right'))
         self.counters['dropped_samples'] += early
         if covered >= self._pending_n:
             self._pending, self._pending_n, self._pending_start = [], 0, 0
@@ -289,12 +320,11 @@ class OrderTracker:
             self._offsets_ns = offsets
         return offsets[1][:n]
 
-    def _advance(self):
-        """Resample what the speed covers, emit complete order points and spectra."""
-        out = OrderTrackerOutput()
-        taken = self._take_covered()
+    def _advance(self, out, until_ns):
+        """Resample what the speed covers up to ``until_ns``; add points and spectra to ``out``."""
+        taken = self._take_covered(until_ns)
         if taken is None:
-            return out
+            return
         times, data = taken
         theta = self.angle.angle_at(times)
         # The speed at the samples is linear between speed samples: when every kept speed
@@ -305,27 +335,34 @@ class OrderTracker:
             self.angle.omega_at(times) * RPM_PER_RAD_S < self.config.min_speed_rpm
         self.angle.trim(int(times[-1]))
         if slow is not None and np.any(slow):
-            # Track only the part after the last slow sample; restart the angle grid there.
-            last_slow = int(np.flatnonzero(slow)[-1])
+            # Track the part before the first slow sample and after the last one; restart the
+            # angle grid between.
+            slow_at = np.flatnonzero(slow)
+            first, last = int(slow_at[0]), int(slow_at[-1])
+            if first:
+                self._resample(times[:first], data[:first], theta[:first], out)
             self._restart_angle()
-            times, data, theta = times[last_slow + 1:], data[last_slow + 1:], \
-                theta[last_slow + 1:]
+            times, data, theta = times[last + 1:], data[last + 1:], theta[last + 1:]
             if times.size < 2:
-                return out
+                return
+        self._resample(times, data, theta, out)
+
+    def _resample(self, times, data, theta, out):
+        """Resample covered samples (times ns, data, theta rad) after the carried one."""
         if self._carry is not None:
             times = np.concatenate([[self._carry[0]], times])
             theta = np.concatenate([[self._carry[1]], theta])
             data = np.concatenate([self._carry[2][None, :], data])
         self._carry = (times[-1], theta[-1], data[-1].copy())
         if theta.size < 2 or not np.all(np.diff(theta) > 0):
-            return out
+            return
         d_theta = TWO_PI / self.config.samples_per_rev
         integral = angle_integral(theta, data)
         if self._grid_next is None:
             # First grid point of a stream: the integral there starts the differences.
             first = int(math.ceil(theta[0] / d_theta))
             if first * d_theta > theta[-1]:
-                return out
+                return
             self._grid_next = first
             self._tail = -integral_at(theta, data, integral, np.array([first * d_theta]))[0]
         last = int(math.floor(theta[-1] / d_theta))
@@ -345,7 +382,6 @@ class OrderTracker:
             self._append_bins(grid_index - 1, means, edge_times, out)
         else:
             self._tail = self._tail + integral[-1]
-        return out
 
     def _append_bins(self, index, means, edge_times, out):
         """Add angle bins (index = bin number from angle 0); emit what is complete."""

@@ -19,7 +19,7 @@ from rotor_model.errors import RotorModelError
 from rotor_model.units import NS, RPM_PER_RAD_S
 from rotor_monitor.alarms import SensorHealthMonitor
 from rotor_monitor.analysis.order_store import OrderSpectrumStore, OrderTrackStore, SpeedBins
-from rotor_monitor.analysis.order_tracking import OrderPoint, OrderTracker
+from rotor_monitor.analysis.order_tracking import OrderPoint, OrderTracker, OrderTrackerOutput
 from rotor_monitor.ingest.can_codec import RigCodec
 from rotor_monitor.offline.gate import InputGate
 from rotor_monitor.offline.reading import recording_pump, RecordingOpener
@@ -32,6 +32,9 @@ from rotor_monitor.records import Prediction, SpeedSample, VibrationBlock
 SPEED_BATCH = 4096
 # Order points buffered before they are added to the store in one go (np.add.at).
 POINT_BATCH = 512
+# Time samples the order tracker resamples at once (about 4 blocks of 4096): the per-call
+# cost dominates a block's resampling.
+RESAMPLE_SAMPLES = 16384
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -111,6 +114,7 @@ class OrderReplay:
         cfg = settings.comparator
         self.orders = tracked_orders(prediction, settings)
         self.tracker = OrderTracker(self.orders, settings.order_tracking, cfg.reference_shaft)
+        self.tracker.resample_samples = RESAMPLE_SAMPLES
         top = top_rpm(prediction)
         self.max_rpm = settings.max_speed_factor * top
         self.speed_bins = SpeedBins(settings.order_tracking.min_speed_rpm, 1.5 * top,
@@ -174,7 +178,13 @@ class OrderReplay:
                 self._points.flush(self.store)
                 self.store = OrderTrackStore(self.orders, self.channels, self.speed_bins)
                 self.order_map = OrderSpectrumStore(self.channels, self.map_bins)
-        tracked = self.tracker.on_vibration(block)
+        if self.problems.by_channel:
+            # Points checked against the problems of their own time: resample every block.
+            self.tracker.resample_samples = 0
+        self._add(self.tracker.on_vibration(block))
+
+    def _add(self, tracked: OrderTrackerOutput) -> None:
+        """Add the points (columns of bad sensors dropped) and spectra the tracker gave."""
         if tracked.points:
             valid = None if not self.problems.by_channel else np.array(
                 [self.problems.valid(point, self.tracker.channels) for point in tracked.points])
@@ -185,6 +195,7 @@ class OrderReplay:
 
     def part(self) -> OrderPart:
         """Return the OrderPart found so far."""
+        self._add(self.tracker.flush())
         self._flush_speed()
         self._points.flush(self.store)
         seen = math.isfinite(self._speed_range[0])
