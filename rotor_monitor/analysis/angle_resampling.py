@@ -51,10 +51,20 @@ def integral_at(theta: np.ndarray, samples: np.ndarray, integral: np.ndarray,
     start = theta[k]
     h = theta[k + 1] - start
     s = (grid - start)[:, None]
-    # np.take: far cheaper than fancy indexing of rows.
+    # np.take: far cheaper than fancy indexing of rows. In place, in the order of
+    # integral[k] + samples[k] * s + 0.5 * slope * s * s.
     at_k = np.take(samples, k, axis=0)
-    slope = (np.take(samples, k + 1, axis=0) - at_k) / np.where(h > 0, h, 1.0)[:, None]
-    return np.take(integral, k, axis=0) + at_k * s + 0.5 * slope * s * s
+    slope = np.take(samples, k + 1, axis=0)
+    slope -= at_k
+    slope /= np.where(h > 0, h, 1.0)[:, None]
+    out = np.take(integral, k, axis=0)
+    at_k *= s
+    out += at_k
+    slope *= 0.5
+    slope *= s
+    slope *= s
+    out += slope
+    return out
 
 
 def resample_to_angle(theta: np.ndarray, samples: np.ndarray, grid: np.ndarray) -> np.ndarray:

@@ -251,7 +251,7 @@ class OrderTracker:
         # A block resamples what the speed covers by its arrival, now or (resample_samples)
         # in a later call: the same samples.
         self._cover_ns = self.angle.end_ns
-        if self._pending_n >= min(self.resample_samples, limit // 2):
+        if self._pending_n >= min(self.resample_samples, limit - n):
             self._advance(out, self._cover_ns)
         if self._pending_n > limit:
             # No speed for this long: the samples can never be tracked; keep memory bounded.
