@@ -240,18 +240,20 @@ def test_demo_runs_to_the_end_and_writes_the_dashboard(dds_env, tmp_path, capsys
     """
     ``rotor-monitor demo`` (short, 4x): critical speeds, live alarms, demo.rrd, exit 0.
 
-    The ingest reads the bus slower than the sender sends (as on a loaded PC, where the
-    nodes lag the simulator by seconds): the demo must still analyse every frame it sent
-    before it ends (it used to stop 1.5 s after the last frame, whatever was left).
+    The ingest lags the sender by seconds, as on a loaded PC: the demo must still analyse
+    every frame it sent before it ends (it used to stop 1.5 s after the last frame, whatever
+    was left, and lost the last events).
     """
-    read = IngestPump.step
+    handle = IngestPump._handle
 
-    def lagging(pump, timeout=0.1, batch=256):
-        more = read(pump, timeout, 64)
-        time.sleep(0.08)  # 2512 frames in 64-frame steps: ~3 s of reading a 1 s send
-        return more
+    def in_real_time(pump, item):
+        # Each frame no earlier than its stamp (the wall time it had at 1x): the sender ends
+        # after 1 s, the ingest ~3 s later; the data is never older than in a normal run.
+        if isinstance(item, can.Message):
+            time.sleep(max(0.0, item.timestamp - time.time()))
+        handle(pump, item)
 
-    monkeypatch.setattr(IngestPump, 'step', lagging)
+    monkeypatch.setattr(IngestPump, '_handle', in_real_time)
     rrd = tmp_path / 'demo.rrd'
     bag, report = tmp_path / 'demo_bag', tmp_path / 'demo_report'
     args = ['demo', '--profile', 'runup:800:1700:4s', '--rate', '4', '--rrd', str(rrd),
