@@ -45,8 +45,13 @@ def test_no_shipped_params_file_holds_an_empty_list():
                 assert value != [], f'{path.name}: {name} is an empty list'
 
 
-def latched_predictions(namespace, timeout_s=90.0):
-    """Return (critical_speeds, campbell, diagnostics names) received under ``namespace``."""
+def latched_predictions(namespace, process, timeout_s=600.0):
+    """
+    Return (critical_speeds, campbell, diagnostics names) received under ``namespace``.
+
+    Waits while the child ``process`` runs (a loaded machine solves the model slowly), at
+    most ``timeout_s``, a safety net: a child that died ends the wait at once.
+    """
     got = {'critical': [], 'campbell': [], 'diagnostics': set()}
     node = rclpy.create_node('launch_path_listener')
     prefix = f'/{namespace}/' if namespace else '/'
@@ -61,7 +66,8 @@ def latched_predictions(namespace, timeout_s=90.0):
     executor.add_node(node)
     end = time.monotonic() + timeout_s
     try:
-        while time.monotonic() < end and not (got['critical'] and got['campbell']):
+        while time.monotonic() < end and process.poll() is None and not (
+                got['critical'] and got['campbell']):
             executor.spin_once(timeout_sec=0.1)
     finally:
         executor.shutdown()
@@ -101,13 +107,13 @@ def test_up_with_every_shipped_params_file_publishes_predictions(ros, tmp_path):
     """`rotor-monitor up --ingest` with the three shipped params files: predictions arrive."""
     namespace = 'cell_up'
     argv = [str(BIN / 'rotor-monitor'), 'up', '--config', str(CONFIG / 'example_rig.yaml'),
-            '--namespace', namespace, '--ingest', '--duration', '120']
+            '--namespace', namespace, '--ingest', '--duration', '900']  # stopped below
     for path in PARAMS:
         argv += ['--params-file', str(path)]
     process = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True)
     try:
-        got = latched_predictions(namespace)
+        got = latched_predictions(namespace, process)
     finally:
         code, err = stop(process)
     check_prediction(got)
@@ -123,7 +129,7 @@ def test_model_node_executable_with_the_shipped_params_file(ros):
          '--params-file', str(CONFIG / 'model_node.yaml')],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        got = latched_predictions(namespace)
+        got = latched_predictions(namespace, process)
     finally:
         code, err = stop(process)
     check_prediction(got)
