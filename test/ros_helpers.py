@@ -46,8 +46,13 @@ def ros(dds_env):
     rclpy.try_shutdown()
 
 
-def spin_until(executor, predicate, timeout_s=10.0):
-    """Spin until ``predicate()`` is true; return it (False after the timeout)."""
+def spin_until(executor, predicate, timeout_s=60.0):
+    """
+    Spin until ``predicate()`` is true; return it (False after the timeout).
+
+    The default timeout is a safety net, generous for a loaded machine: the wait ends as
+    soon as the predicate holds.
+    """
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if predicate():
