@@ -134,8 +134,8 @@ class OrderReplay:
 
     def on_speed(self, sample: SpeedSample) -> None:
         """Feed one SpeedSample to the order tracker and the speed statistics."""
-        # Offline no latency to keep: only vibration blocks resample (what the speed covers
-        # by then), never a speed sample; far fewer calls, each of mostly fixed cost.
+        # Offline no latency to keep: the speed sample only extends the angle; the vibration
+        # blocks resample (RESAMPLE_SAMPLES at a time): far fewer calls, of mostly fixed cost.
         omega = self.tracker.record_speed(sample)
         if math.isfinite(omega):
             rows = self._rows
