@@ -26,6 +26,7 @@ from rosgraph_msgs.msg import Clock
 from rotor_monitor.alarms import separation_pct
 from rotor_monitor.analysis.prediction import compute_prediction
 from rotor_monitor.cli import main as cli_main
+from rotor_monitor.commands import demo
 from rotor_monitor.commands.demo import wait_for_progress
 from rotor_monitor.commands.simulate import ingest_parameters, open_bus
 from rotor_monitor.ingest.can_codec import RigCodec
@@ -248,19 +249,22 @@ def test_demo_runs_to_the_end_and_writes_the_dashboard(dds_env, tmp_path, capsys
 
     def in_real_time(pump, item):
         # Each frame no earlier than its stamp (the wall time it had at 1x): the sender ends
-        # after 1 s, the ingest ~3 s later; the data is never older than in a normal run.
+        # after 1 s, the ingest ~3 s later.
         if isinstance(item, can.Message):
             time.sleep(max(0.0, item.timestamp - time.time()))
         handle(pump, item)
 
     monkeypatch.setattr(IngestPump, '_handle', in_real_time)
+    # A monitor that lags the wall clock goes STALE (its own tests): not the point here.
+    monkeypatch.setattr(demo, 'DEMO_STALE_TIMEOUT_S', 600.0)
     rrd = tmp_path / 'demo.rrd'
     bag, report = tmp_path / 'demo_bag', tmp_path / 'demo_report'
     args = ['demo', '--profile', 'runup:800:1700:4s', '--rate', '4', '--rrd', str(rrd),
             '--no-viewer', '--bag', str(bag), '--report', str(report)]
     status = cli_main(args)
     out = capsys.readouterr().out
-    said = [line for line in out.splitlines() if line.startswith(('[', 'Done', 'Timing'))]
+    said = '\n'.join(line for line in out.splitlines()
+                     if line.startswith(('[', 'Done', 'Timing', 'STALE')))
     assert status == 0
     assert 'Predicted critical speeds' in out and 'critical_speed at' in out, said
     assert 'EVENT run-up through critical speed' in out, said
