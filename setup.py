@@ -30,6 +30,7 @@ setup(
         'pydantic>=2.5,<3',
         'pint>=0.23,<0.26',
         'matplotlib>=3.8,<4',
+        'pillow>=10,<14',
         'python-can>=4.3,<5',
         'cantools>=39,<46',
         'rosbags>=0.10,<0.12',
