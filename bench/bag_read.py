@@ -23,13 +23,14 @@ import json
 import os
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, 'bench'))
+
+from child import json_child  # noqa: E402
 
 MODES = ('shipped', 'rosbags')
 
@@ -62,9 +63,7 @@ def child(bag, mode):
 
 def run_child(bag, mode):
     """Run :func:`child` in a fresh interpreter; return its JSON result."""
-    out = subprocess.run([sys.executable, os.path.abspath(__file__), '--child', mode, bag],
-                         check=True, capture_output=True, text=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return json_child(os.path.abspath(__file__), '--child', mode, bag)
 
 
 def main():

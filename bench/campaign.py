@@ -25,7 +25,6 @@ import io
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -34,6 +33,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, 'bench'))
 
+from child import json_child  # noqa: E402
 from replay_speed import CONFIG, write_bag  # noqa: E402
 
 # (mode, prediction cache): the cold run first, it fills the cache the others read.
@@ -56,10 +56,8 @@ def child(bag, mode, outdir):
 
 def run_child(bag, mode, outdir, cache_dir):
     """Run :func:`child` in a fresh interpreter with ``cache_dir``; return its JSON result."""
-    env = dict(os.environ, ROTOR_MONITOR_CACHE_DIR=cache_dir)
-    out = subprocess.run([sys.executable, os.path.abspath(__file__), '--child', mode, bag,
-                          outdir], check=True, capture_output=True, text=True, env=env)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return json_child(os.path.abspath(__file__), '--child', mode, bag, outdir,
+                      env=dict(os.environ, ROTOR_MONITOR_CACHE_DIR=cache_dir))
 
 
 def campaign_throughput(bags, workers, workdir):

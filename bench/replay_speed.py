@@ -24,7 +24,6 @@ import math
 import os
 import resource
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -33,6 +32,8 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+
+from child import json_child  # noqa: E402
 
 FS = 10000.0
 CHANNELS = ('pb_y', 'pb_z', 'block_y', 'block_z')
@@ -118,9 +119,7 @@ def child(bag, mode):
 
 def run_child(bag, mode):
     """Run :func:`child` in a fresh interpreter; return its JSON result."""
-    out = subprocess.run([sys.executable, os.path.abspath(__file__), '--child', mode, bag],
-                         check=True, capture_output=True, text=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return json_child(os.path.abspath(__file__), '--child', mode, bag)
 
 
 def main():
