@@ -28,12 +28,11 @@ import sys
 import tempfile
 import time
 
+from child import json_child
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-
-from child import json_child  # noqa: E402
 
 FS = 10000.0
 CHANNELS = ('pb_y', 'pb_z', 'block_y', 'block_z')
