@@ -11,6 +11,8 @@ from helpers import bad_data_run, critical, drift_comparator, RAD_S_PER_RPM, S, 
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 import numpy as np
+import pytest
+from rotor_model.errors import ConfigError
 from rotor_monitor.alarms import CriticalSpeedConfig, CriticalSpeedMonitor
 from rotor_monitor.analysis.comparator import Comparator
 from rotor_monitor.records import OK, SpeedSample
@@ -149,3 +151,10 @@ def test_speed_only_outputs_give_the_events_of_full_outputs(monkeypatch):
     monkeypatch.setattr(Comparator, '_finish', full)
     assert fast == run()
     assert any(row for row in fast[0])
+
+
+def test_a_negative_or_nan_hysteresis_is_refused_naming_the_field():
+    """A margin exit below the entry (or NaN) has no meaning: one error naming hysteresis_pct."""
+    for bad in (-1.0, float('nan')):
+        with pytest.raises(ConfigError, match='hysteresis_pct=.*must be >= 0'):
+            CriticalSpeedConfig(hysteresis_pct=bad)

@@ -89,8 +89,6 @@ def band_edges(bands: list[CriticalBand], hysteresis_pct: float) -> list[float] 
     edge within EDGE_SLACK of either (rounding of the edges and of the
     percentages, far below it), every band is on the same side of each.
     """
-    if not hysteresis_pct >= 0.0:  # a stay entered inside its margin is inside margin + hysteresis
-        return None
     edges = []
     for band in bands:
         critical = band.critical.rpm

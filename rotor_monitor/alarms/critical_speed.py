@@ -83,6 +83,9 @@ class CriticalSpeedConfig:
             raise ConfigError(f'max_inside_time_s={self.max_inside_time_s}, must be > 0 s')
         if not self.dwell_time_s >= 0.0:
             raise ConfigError(f'dwell_time_s={self.dwell_time_s}, must be >= 0 s')
+        if not self.hysteresis_pct >= 0.0:
+            raise ConfigError(f'hysteresis_pct={self.hysteresis_pct}, must be >= 0 % of the '
+                              'critical speed')
 
 
 class CriticalSpeedMonitor:
