@@ -46,9 +46,10 @@ def child(bag, mode, outdir):
     from rotor_monitor.offline.report import write_report
     start = time.perf_counter()
     rrd = '' if mode == 'no_rrd' else os.path.join(outdir, 'replay.rrd')
-    result = replay(bag, CONFIG, ReplaySettings(progress=False, rerun_path=rrd))
+    settings = ReplaySettings(progress=False, rerun_path=rrd)
+    result = replay(bag, CONFIG, settings)
     replayed = time.perf_counter() - start
-    write_report(result, outdir)
+    write_report(result, outdir, parallel=settings.parallel)  # as rotor-monitor replay does
     print(json.dumps({'wall_s': time.perf_counter() - start, 'replay_s': replayed,
                       'data_s': result.duration_s,
                       'prediction': result.counters['prediction']['source']}))

@@ -317,8 +317,9 @@ def post_test_replay(args: argparse.Namespace, frames: 'list[can.Message]',
     print(f'\nBus traffic saved as the bag {bag} ({len(frames)} frames); replaying it against '
           'the predictions:', flush=True)
     params = ingest_parameters(channel_map)
-    result = replay(bag, args.config, ReplaySettings(
+    settings = ReplaySettings(
         speed_channels=tuple(params['speed_channels']),
         vibration_channels=tuple(params['vibration_channels']),
-        sample_rate_hz=params['sample_rate'], rerun_path=str(outdir / 'replay.rrd')))
-    print_summary(write_report(result, outdir), outdir)
+        sample_rate_hz=params['sample_rate'], rerun_path=str(outdir / 'replay.rrd'))
+    result = replay(bag, args.config, settings)
+    print_summary(write_report(result, outdir, parallel=settings.parallel), outdir)

@@ -155,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     with _library_messages_on_stderr(), staged_report(outdir) as stage:
         result = replay(args.bag, args.config, settings if args.no_rerun else
                         replace(settings, rerun_path=str(stage / 'replay.rrd')))
-        doc = write_report(result, stage)
+        doc = write_report(result, stage, parallel=settings.parallel)
     if args.calibrate_out:
         calibration = calibration_document(result.resonances, result.comparisons,
                                            rig=result.prediction.rig, source=str(args.bag))

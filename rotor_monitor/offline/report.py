@@ -20,6 +20,8 @@ parts, one concern per module:
   image with a colour bar and its unit, cut to the speeds the run covered;
 * :mod:`~rotor_monitor.offline.report_layout` - the figures' fixed layout
   (each drawn once, at its size) and lines cut to their pixel columns;
+* :mod:`~rotor_monitor.offline.report_processes` - the figures drawn as
+  PNGs in two processes (a forked child draws part of them);
 * :mod:`~rotor_monitor.offline.report_html` - the page and its tables;
 * :mod:`~rotor_monitor.offline.report_json` - strict JSON (no NaN).
 
@@ -27,6 +29,7 @@ The figures are drawn on :class:`matplotlib.figure.Figure` objects, never
 through pyplot: importing or calling the report changes no global state (the
 matplotlib backend of the calling process stays what it was).
 """
+from collections.abc import Callable
 import json
 import logging
 import os
@@ -43,6 +46,7 @@ from rotor_monitor.offline.report_figures import (
 from rotor_monitor.offline.report_html import render_html
 from rotor_monitor.offline.report_json import jsonable
 from rotor_monitor.offline.report_layout import ticks_in_view
+from rotor_monitor.offline.report_processes import figure_pngs
 from rotor_monitor.offline.report_speed_maps import (
     campbell_figure,
     cascade_figure,
@@ -58,43 +62,56 @@ __all__ = ['coverage_summary', 'headline', 'instability_onsets', 'jsonable', 'mi
 
 logger = logging.getLogger(__name__)
 
+# The figures by key; every other key of figure_keys is the Bode plot of an order ('1x').
+FIGURES: dict[str, Callable[['ReplayResult'], Figure | None]] = {
+    'speed': speed_alarm_figure, 'campbell': campbell_figure, 'cascade': cascade_figure,
+    'polar': polar_figure, 'order_map': order_map_figure}
 
-def draw_figures(result: 'ReplayResult') -> dict[str, Figure | None]:
+
+def figure_keys(result: 'ReplayResult') -> list[str]:
     """
-    Return the report's figures by key, in page order after the tables (None: no data).
+    Return the keys of the report's figures, in page order after the tables.
 
     'speed', 'campbell', 'cascade', one Bode plot per tracked order ('1x', '2x'
-    ...), 'polar' (1x), 'order_map'; final, their ticks fixed to those in view.
+    ...), 'polar' (1x), 'order_map'.
     """
-    figures = {'speed': speed_alarm_figure(result), 'campbell': campbell_figure(result),
-               'cascade': cascade_figure(result)}
-    if result.store is not None:
-        for order in result.store.orders:
-            figures[f'{order:g}x'] = bode_figure(result, order)
-    figures['polar'] = polar_figure(result)
-    figures['order_map'] = order_map_figure(result)
-    for fig in figures.values():
-        if fig is not None:
-            ticks_in_view(fig)
-    return figures
+    bode = [f'{order:g}x' for order in result.store.orders] if result.store is not None else []
+    return ['speed', 'campbell', 'cascade', *bode, 'polar', 'order_map']
 
 
-def write_report(result: 'ReplayResult', outdir: str | os.PathLike) -> dict:
+def draw_figure(result: 'ReplayResult', key: str) -> Figure | None:
+    """Return the report's figure ``key`` (:func:`figure_keys`), ticks fixed to those in view."""
+    named = FIGURES.get(key)
+    fig = named(result) if named is not None else bode_figure(result, float(key[:-1]))
+    if fig is not None:
+        ticks_in_view(fig)
+    return fig
+
+
+def draw_figures(result: 'ReplayResult') -> dict[str, Figure | None]:
+    """Return the report's figures by key (:func:`figure_keys`; None: no data)."""
+    return {key: draw_figure(result, key) for key in figure_keys(result)}
+
+
+def write_report(result: 'ReplayResult', outdir: str | os.PathLike,
+                 parallel: bool = False) -> dict:
     """
     Write ``report.html`` and ``summary.json`` of a ReplayResult into ``outdir``.
 
-    Returns the summary document. The directory is created if needed.
+    Returns the summary document. The directory is created if needed. With
+    ``parallel`` (a replay's ``ReplaySettings.parallel``) the figures are
+    drawn in two processes (:mod:`~rotor_monitor.offline.report_processes`):
+    the same files, sooner on a machine with a core to spare.
     """
     os.makedirs(outdir, exist_ok=True)
     doc = summary(result)
     with open(os.path.join(outdir, 'summary.json'), 'w') as stream:
         json.dump(jsonable(doc), stream, indent=1, allow_nan=False)
-    figures = draw_figures(result)
-    left_out = [key for key, fig in figures.items() if fig is None]
+    pngs = figure_pngs(result, figure_keys(result), draw_figure,
+                       lambda fig: png_base64(fig, crop=False), parallel)
+    left_out = [key for key, png in pngs.items() if png is None]
     if left_out:
         logger.info('report %s: no data for the figure(s) %s', outdir, ', '.join(left_out))
-    pngs = {key: None if fig is None else png_base64(fig, crop=False)
-            for key, fig in figures.items()}
     with open(os.path.join(outdir, 'report.html'), 'w') as stream:
         stream.write(render_html(doc, pngs))
     return doc
