@@ -18,6 +18,7 @@ from rotor_model.units import NS
 from rotor_monitor.analysis.comparator import Comparator, ComparatorOutput
 from rotor_monitor.analysis.resonance import identify
 from rotor_monitor.analysis.resonance_pairing import compare
+from rotor_monitor.offline.dashboard_process import open_dashboard
 from rotor_monitor.offline.gate import reference_rpm
 from rotor_monitor.offline.order_replay import OrderPart
 from rotor_monitor.offline.result import ReplayResult, time_in_band
@@ -25,6 +26,7 @@ from rotor_monitor.offline.sensor_problems import SensorProblems
 from rotor_monitor.offline.series import Cascade, Coverage, DecimatedSeries
 from rotor_monitor.offline.settings import ReplaySettings, top_rpm, tracked_orders
 from rotor_monitor.records import AlarmEvent, Prediction, SpeedSample, VibrationBlock
+from rotor_monitor.views.dashboard_feed import DECIMATE_HZ, DecimatedSignal, signal_decimation
 
 MAX_EVENTS = 20000
 # Clock ticks run over a silence in the recording at most this long (s); the rest of a longer
@@ -47,19 +49,23 @@ class _Dashboard:
     the speed 5 times a second, all alarms; spectra with their levels and
     orders every RERUN_SPECTRUM_S of bag time, the waterfalls every
     RERUN_WATERFALL_S: the report has every segment, the .rrd stays small.
+    ``parallel`` the .rrd is written by a forked process
+    (:mod:`~rotor_monitor.offline.dashboard_process`), the same file.
     """
 
-    def __init__(self, path: str, prediction: Prediction):
-        from rotor_monitor.views.rerun_view import RerunSinks, RerunView
+    def __init__(self, path: str, prediction: Prediction, parallel: bool = False):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        # Logged in this thread: offline nothing must be dropped, nothing needs a queue.
-        self.view = RerunView(RerunSinks(save_path=str(path)), recording_id='replay',
-                              start=False, waterfall_period_s=RERUN_WATERFALL_S,
-                              column_rows=RERUN_COLUMN_ROWS)
-        self.view.log_now(prediction)
+        # Every record logged as given, no queue: offline nothing must be dropped.
+        self.view = open_dashboard(str(path), prediction, dict(
+            recording_id='replay', waterfall_period_s=RERUN_WATERFALL_S,
+            column_rows=RERUN_COLUMN_ROWS, decimate_hz=DECIMATE_HZ), parallel)
         self._speed_due_ns: Optional[int] = None
         self._output_due_ns: Optional[int] = None
-        self._blocks: list[VibrationBlock] = []
+        # The pending contiguous blocks: the first, the last, their decimated samples.
+        self._first: Optional[VibrationBlock] = None
+        self._last: Optional[VibrationBlock] = None
+        self._decimated: list[np.ndarray] = []
+        self._pending_samples = 0
 
     def add(self, record: SpeedSample | VibrationBlock, out: ComparatorOutput) -> None:
         """Log what is due of one record and the comparator's output for it."""
@@ -90,19 +96,30 @@ class _Dashboard:
         Log the time signal of the pending contiguous blocks when ``block`` does not continue them.
 
         One log call per channel for several blocks: the calls, not the
-        samples, are what the .rrd costs. None logs the rest.
+        samples, are what the .rrd costs. Each block is decimated as it
+        comes, at the phase of the joined blocks (what the view would keep
+        of them joined), so only the samples logged are copied and sent.
+        None logs the rest.
         """
-        pending = self._blocks
-        if pending and (block is None or block.channels != pending[0].channels or
-                        block.sample_rate_hz != pending[0].sample_rate_hz or
-                        block.stamp_ns != pending[-1].stamp_ns + pending[-1].duration_ns or
-                        block.stamp_ns - pending[0].stamp_ns >= RERUN_SIGNAL_S * NS):
-            first = pending[0]
-            self.view.log_now(VibrationBlock(first.stamp_ns, first.sample_rate_hz, first.channels,
-                                             np.concatenate([b.samples for b in pending])))
-            pending.clear()
+        first, last = self._first, self._last
+        if first is not None and last is not None and (
+                block is None or block.channels != first.channels or
+                block.sample_rate_hz != first.sample_rate_hz or
+                block.stamp_ns != last.stamp_ns + last.duration_ns or
+                block.stamp_ns - first.stamp_ns >= RERUN_SIGNAL_S * NS):
+            _, period_ns = signal_decimation(first.sample_rate_hz, DECIMATE_HZ)
+            self.view.log_now(DecimatedSignal(first.stamp_ns, period_ns, first.channels,
+                                              np.concatenate(self._decimated)))
+            self._first = None
+            self._decimated.clear()
+            self._pending_samples = 0
         if block is not None:
-            pending.append(block)
+            step, _ = signal_decimation(block.sample_rate_hz, DECIMATE_HZ)
+            self._decimated.append(block.samples[-self._pending_samples % step::step])
+            self._pending_samples += block.samples.shape[0]
+            if self._first is None:
+                self._first = block
+            self._last = block
 
     def close(self) -> int:
         """Log what is pending, flush and close the .rrd; return the records it dropped."""
@@ -150,7 +167,7 @@ class AlarmReplay:
         self._next_block_ns: Optional[int] = None
         self._last_speed_ns: Optional[int] = None
         self.rerun_dropped = 0
-        self._dashboard = _Dashboard(settings.rerun_path, prediction) \
+        self._dashboard = _Dashboard(settings.rerun_path, prediction, settings.parallel) \
             if settings.rerun_path else None
 
     def _collect(self, out: ComparatorOutput) -> ComparatorOutput:

@@ -1,13 +1,13 @@
 """
 Test-cell dashboard in Rerun, fed from a queue so ROS callbacks never wait.
 
-:class:`RerunView` takes records (SpeedSample, VibrationBlock, Prediction,
-ComparatorOutput) through :meth:`RerunView.submit`, which only appends to a
-bounded queue (the oldest item is dropped and counted when full); a worker
-thread logs them. Offline (the replay) :meth:`RerunView.log_now` logs in
-the caller's thread instead: no queue, no drops, no back-pressure. Sinks
-(any combination): spawn a viewer, serve gRPC on 127.0.0.1 for a web
-viewer, save an .rrd file.
+:class:`RerunView` takes records (SpeedSample, VibrationBlock or its
+DecimatedSignal, Prediction, ComparatorOutput, AlarmEvent) through
+:meth:`RerunView.submit`, which only appends to a bounded queue (the oldest
+item is dropped and counted when full); a worker thread logs them. Offline
+(the replay) :meth:`RerunView.log_now` logs in the caller's thread instead:
+no queue, no drops, no back-pressure. Sinks (any combination): spawn a
+viewer, serve gRPC on 127.0.0.1 for a web viewer, save an .rrd file.
 
 Entities (timeline ``stamp`` = message time):
 
@@ -64,6 +64,7 @@ from rotor_monitor.records import (
     VibrationBlock,
     WARN,
 )
+from rotor_monitor.views.dashboard_feed import DECIMATE_HZ, DecimatedSignal, signal_decimation
 from rotor_monitor.views.layout import blueprint, order_name
 from rotor_monitor.views.rerun_columns import (
     ColumnBuffer,
@@ -77,7 +78,8 @@ from rotor_monitor.views.rerun_columns import (
 )
 
 # What the dashboard logs (:meth:`RerunView.submit`, :meth:`RerunView.log_now`).
-DashboardRecord = Union[SpeedSample, VibrationBlock, Prediction, ComparatorOutput, AlarmEvent]
+DashboardRecord = Union[SpeedSample, VibrationBlock, DecimatedSignal, Prediction,
+                        ComparatorOutput, AlarmEvent]
 
 TEXT_LEVEL = {OK: rr.TextLogLevel.INFO, WARN: rr.TextLogLevel.WARN,
               ERROR: rr.TextLogLevel.ERROR, STALE: rr.TextLogLevel.DEBUG}
@@ -155,7 +157,7 @@ class RerunView:
     """
 
     def __init__(self, sinks, application_id='rotor_monitor', recording_id=None,
-                 queue_size=256, decimate_hz=500.0, max_freq_hz=1000.0, waterfall_rows=200,
+                 queue_size=256, decimate_hz=DECIMATE_HZ, max_freq_hz=1000.0, waterfall_rows=200,
                  speed_bins=(0.0, 8000.0, 100.0), start=True, waterfall_period_s=2.0,
                  column_rows=0):
         """Open the sinks and start the worker (unless ``start`` is False)."""
@@ -292,6 +294,8 @@ class RerunView:
             self._log_speed(record)
         elif isinstance(record, VibrationBlock):
             self._log_signal(record)
+        elif isinstance(record, DecimatedSignal):
+            self._log_decimated(record)
         elif isinstance(record, Prediction):
             self._log_prediction(record)
         elif isinstance(record, ComparatorOutput):
@@ -324,19 +328,22 @@ class RerunView:
             self._series(f'speed/{name}', sample.stamp_ns, float(omega) * RPM_PER_RAD_S)
 
     def _log_signal(self, block):
-        """Log the decimated time signal of every channel (one column send per channel)."""
-        if block.channels != self._channels:
-            self._channels = tuple(block.channels)
+        """Log the time signal of every channel, decimated to about ``decimate_hz``."""
+        step, period_ns = signal_decimation(block.sample_rate_hz, self.decimate_hz)
+        self._log_decimated(DecimatedSignal(block.stamp_ns, period_ns, block.channels,
+                                            block.samples[::step]))
+
+    def _log_decimated(self, signal):
+        """Log a decimated time signal (one column send per channel)."""
+        if signal.channels != self._channels:
+            self._channels = tuple(signal.channels)
             if self._orders:
                 self.rec.send_blueprint(blueprint(self._channels, self._orders))
-        step = max(1, int(block.sample_rate_hz // self.decimate_hz))
-        samples = block.samples[::step]
-        times = block.stamp_ns + np.arange(samples.shape[0]) * int(step * 1e9
-                                                                   / block.sample_rate_hz)
-        index = [time_column(times)]
-        for i, name in enumerate(block.channels):
+        index = [time_column(signal.stamp_ns + np.arange(signal.samples.shape[0]) *
+                             signal.period_ns)]
+        for i, name in enumerate(signal.channels):
             self.rec.send_columns(f'signal/{name}', indexes=index,
-                                  columns=rr.Scalars.columns(scalars=samples[:, i]))
+                                  columns=rr.Scalars.columns(scalars=signal.samples[:, i]))
 
     def _plot_root(self, entity, x_max, y_max):
         """Flip y up and scale y so an x_max by y_max plot shows square; return the y scale."""
