@@ -197,13 +197,13 @@ def test_image_plots_have_colour_bars_and_mask_speeds_not_run(written):
     for fig in (cascade, order_map):
         bars = [ax for ax in fig.axes if ax.get_label() == '<colorbar>']
         assert len(bars) == n and all('dB re 1 m/s^2' in ax.get_ylabel() for ax in bars)
-        plots = [ax for ax in fig.axes if ax.get_label() != '<colorbar>' and ax.collections]
+        plots = [ax for ax in fig.axes if ax.get_label() != '<colorbar>' and ax.images]
         assert len(plots) == n, 'one panel per sensor'
     low, high = result.measured_range_rpm
     for ax in cascade.axes:
-        if ax.get_label() != '<colorbar>' and ax.collections:
+        if ax.get_label() != '<colorbar>' and ax.images:
             assert ax.get_xlim() == pytest.approx((0.97 * low, 1.03 * high))
-            mesh = ax.collections[0].get_array()
+            mesh = ax.images[0].get_array()[1:-1, 1:-1]  # without the outer edges' cells
             # speeds the run never had are masked, none inside its range
             centres = 0.5 * (result.cascade.edges_rpm[1:] + result.cascade.edges_rpm[:-1])
             masked = np.ma.getmaskarray(mesh).reshape(-1, centres.size)[0]

@@ -25,6 +25,7 @@ from matplotlib.font_manager import FontProperties
 from matplotlib.ticker import NullLocator
 import numpy as np
 import numpy.typing as npt
+from rotor_monitor.offline.report_canvas import ReportCanvas
 
 # Dots per inch of the report's PNGs (the page shows them at their pixel size).
 DPI = 90
@@ -35,7 +36,7 @@ MIN_CELLS = 0.25
 def report_figure(width_in: float, height_in: float) -> Figure:
     """Return a figure of ``width_in`` x ``height_in`` inches at DPI with its own Agg canvas."""
     fig = Figure(figsize=(width_in, height_in), dpi=DPI)
-    FigureCanvasAgg(fig)
+    ReportCanvas(fig)
     return fig
 
 

@@ -16,8 +16,9 @@ from typing import TYPE_CHECKING
 import matplotlib
 from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
-from matplotlib.colors import Colormap
+from matplotlib.colors import Colormap, Normalize
 from matplotlib.figure import Figure
+from matplotlib.image import NonUniformImage
 from matplotlib.ticker import MaxNLocator
 import numpy as np
 from rotor_monitor.offline.report_layout import colour_bar, panel_rects, report_figure
@@ -88,6 +89,38 @@ def fill_gaps(values: np.ndarray, occupied: np.ndarray,
 def _image_cmap(name: str) -> Colormap:
     """Return a colour map with masked bins drawn NO_DATA_COLOUR."""
     return matplotlib.colormaps[name].with_extremes(bad=NO_DATA_COLOUR)
+
+
+def _cell_edges(centres: np.ndarray) -> np.ndarray:
+    """Return ``centres`` (n,) with the outer cell edges added (n + 2,): half a step out."""
+    half = np.diff(centres)[[0, -1]] / 2 if centres.size > 1 else np.zeros(2)
+    return np.r_[centres[0] - half[0], centres, centres[-1] + half[1]]
+
+
+def cell_image(ax: Axes, x: np.ndarray, y: np.ndarray, values: np.ma.MaskedArray, *,
+               cmap: Colormap, vmin: float, vmax: float) -> NonUniformImage:
+    """
+    Draw ``values`` (n_y, n_x) as cells centred on ``x`` (n_x,) and ``y`` (n_y,); return the image.
+
+    What ``ax.pcolormesh(x, y, values, shading='nearest')`` draws (each cell
+    to the midpoints between its neighbours, the outer ones half a step
+    beyond their centre; the limits of ``ax`` set to those edges), as an image
+    of the axes' pixels: each pixel takes its nearest cell. A mesh of the
+    report's 30,000-70,000 cells per panel costs several times as much to
+    draw. ``x`` and ``y`` ascending; the steps may vary (the order map's
+    speed bins grow with speed).
+    """
+    x_edges, y_edges = _cell_edges(np.asarray(x, float)), _cell_edges(np.asarray(y, float))
+    # the outer cells repeated on the outer edges: their pixels out to the edge are theirs
+    rows = np.r_[0, np.arange(len(y)), len(y) - 1]
+    columns = np.r_[0, np.arange(len(x)), len(x) - 1]
+    image = NonUniformImage(ax, interpolation='nearest', cmap=cmap,
+                            norm=Normalize(vmin=vmin, vmax=vmax))
+    image.set_data(x_edges, y_edges, np.ma.asarray(values)[np.ix_(rows, columns)])
+    ax.add_image(image)
+    ax.set_xlim(x_edges[0], x_edges[-1])
+    ax.set_ylim(y_edges[0], y_edges[-1])
+    return image
 
 
 def _campbell_overlay(ax: Axes, result: 'ReplayResult', rpm_range: tuple[float, float]) -> None:
@@ -188,9 +221,8 @@ def _image_panels(rpm: np.ndarray, y: np.ndarray, db: np.ma.MaskedArray, channel
         image = db[:, :, k]
         finite = image.compressed()
         low, high = (np.percentile(finite, 5), finite.max()) if finite.size else (-60, 0)
-        mesh = ax.pcolormesh(rpm, y, image.T, shading='nearest', cmap=_image_cmap(cmap),
-                             vmin=low, vmax=high)
-        colour_bar(fig, ax, mesh, 'amplitude (dB re 1 m/s^2 peak)')
+        cells = cell_image(ax, rpm, y, image.T, cmap=_image_cmap(cmap), vmin=low, vmax=high)
+        colour_bar(fig, ax, cells, 'amplitude (dB re 1 m/s^2 peak)')
         ax.set_title(name, y=1.0)  # y given: no re-measuring of the tick labels to place it
         ax.set_xlabel('reference speed (rpm)')
         panels.append(ax)
