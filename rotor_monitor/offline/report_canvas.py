@@ -72,12 +72,13 @@ class ReportRenderer(RendererAgg):
                       and (mtext.get_fontfeatures() or mtext.get_language())):
             super().draw_text(gc, x, y, s, prop, angle, ismath=ismath, mtext=mtext)
             return
-        bitmap, x_offset, _, _, descent = _laid_out(s, prop.copy(), self.dpi,
-                                                  bool(gc.get_antialiased()))
-        # the bitmap's lower left corner: the descent turned with the text
-        x = round(x + x_offset + descent * math.sin(math.radians(angle)))
-        y = round(y + descent * math.cos(math.radians(angle)))
-        self._renderer.draw_text_image(bitmap, x, y + 1, angle, gc)
+        antialiased = bool(gc.get_antialiased())
+        bitmap, x_offset, _, _, descent = _laid_out(s, prop.copy(), self.dpi, antialiased)
+        # the bitmap's lower left corner, x_offset along the text and its bottom row (one
+        # below the descent) across it, turned with the text (y down)
+        cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+        self._renderer.draw_text_image(bitmap, round(x + x_offset * cos + (descent + 1) * sin),
+                                       round(y - x_offset * sin + (descent + 1) * cos), angle, gc)
 
 
 class ReportCanvas(FigureCanvasAgg):
