@@ -17,6 +17,7 @@ view in this process otherwise.
 import multiprocessing
 import os
 import signal
+import sys
 from typing import Any, Protocol
 
 from rotor_model.errors import RotorModelError
@@ -54,6 +55,8 @@ def _dashboard_worker(conn, path, prediction, options, parent_pid):
                 view.log_now(record)
         view.close(timeout_s=60.0)
         conn.send(('ok', view.dropped))
+    except RotorModelError as err:
+        conn.send(('error', str(err)))
     except Exception as err:  # noqa: B902 - any failure goes back to the parent as text
         conn.send(('error', f'{type(err).__name__}: {err}'))
     finally:
@@ -61,9 +64,17 @@ def _dashboard_worker(conn, path, prediction, options, parent_pid):
 
 
 def _local_view(path: str, prediction: Prediction, options: dict[str, Any]) -> DashboardView:
-    """Return a RerunView saving ``path`` (``options`` its keywords), the prediction logged."""
+    """
+    Return a RerunView saving ``path`` (``options`` its keywords), the prediction logged.
+
+    Raises RotorModelError when the file cannot be written.
+    """
     from rotor_monitor.views.rerun_view import RerunSinks, RerunView
-    view = RerunView(RerunSinks(save_path=path), start=False, **options)
+    try:
+        view = RerunView(RerunSinks(save_path=path), start=False, **options)
+    except (OSError, RuntimeError) as err:  # rerun's FileSink: RuntimeError
+        raise RotorModelError(f'rerun_path {path}: the .rrd cannot be written ({err}); '
+                              'give a file path in a writable folder') from None
     view.log_now(prediction)
     return view
 
@@ -134,9 +145,11 @@ def open_dashboard(path: str, prediction: Prediction, options: dict[str, Any],
 
     ``options`` the RerunView keywords. Where no process can be forked
     (platform, limits), or not ``parallel``, the view logs in this process:
-    the same .rrd.
+    the same .rrd. So it does where Rerun is loaded already: its import
+    starts threads, and a forked child has none of them (a Rust lock held
+    by one would never be released).
     """
-    if parallel and can_fork():
+    if parallel and can_fork() and 'rerun_bindings' not in sys.modules:
         try:
             return DashboardProcess(path, prediction, options)
         except OSError:

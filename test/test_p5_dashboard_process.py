@@ -1,0 +1,162 @@
+"""
+The replay's .rrd written by a forked process (rotor_monitor.offline.dashboard_process).
+
+The replay's main process must not load Rerun, and the forked writer's
+.rrd must hold what a view in the main process writes: every entity, every
+row, every value (only the wall-clock start time of the recording differs).
+The replays run in a fresh interpreter: this test process has Rerun loaded
+(helpers), and a replay here logs in this process.
+"""
+import json
+import os
+import subprocess
+import sys
+
+from helpers import read_rrd, records, write_bag
+from helpers import REPLAY_CONFIG as CONFIG
+from helpers import REPLAY_FS as FS
+import numpy as np
+import pyarrow as pa
+import pytest
+from rotor_model.errors import RotorModelError
+from rotor_monitor.analysis.comparator import ComparatorOutput
+import rotor_monitor.offline.alarm_replay as alarm_replay
+from rotor_monitor.records import VibrationBlock
+from rotor_monitor.sim.simulator import RigSimulator
+from rotor_monitor.views.dashboard_feed import DecimatedSignal, signal_decimation
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# In a fresh interpreter: the forked replay, whether Rerun got loaded, a bad rerun_path,
+# then the replay logging in its own process (which loads Rerun).
+SCRIPT = r'''
+import json, sys
+from rotor_model.errors import RotorModelError
+from rotor_monitor.offline.replay import replay, ReplaySettings
+bag, config, forked, local, bad = sys.argv[1:]
+replay(bag, config, ReplaySettings(progress=False, rerun_path=forked))
+loaded = 'rerun' in sys.modules
+try:
+    replay(bag, config, ReplaySettings(progress=False, rerun_path=bad))
+    error = ''
+except RotorModelError as err:
+    error = str(err)
+replay(bag, config, ReplaySettings(progress=False, parallel=False, rerun_path=local))
+print(json.dumps({'rerun_loaded': loaded, 'error': error}))
+'''
+
+
+def _ints(column):
+    """Return a column of time stamps as int64 ns (pyarrow cannot make datetimes of ns)."""
+    return column.cast(pa.int64()) if pa.types.is_timestamp(column.type) else column
+
+
+def _content(path):
+    """Return {entity: sorted rows}, a row the JSON of its cells but log time and row id."""
+    out = {}
+    for entity, batches in read_rrd(str(path)).items():
+        rows = []
+        for batch in batches:
+            names = [n for n in batch.schema.names if 'log_time' not in n and 'RowId' not in n]
+            columns = {n: _ints(batch.column(n)).to_pylist() for n in names}
+            rows += [json.dumps({n: columns[n][i] for n in names if columns[n][i] is not None},
+                                sort_keys=True, default=str) for i in range(batch.num_rows)]
+        out[str(entity)] = sorted(rows)
+    return out
+
+
+@pytest.mark.slow
+def test_forked_rrd_holds_what_the_main_process_writes_and_rerun_stays_out(tmp_path):
+    """The replay's main process never imports rerun; its forked .rrd is the one-process one."""
+    simulator = RigSimulator(CONFIG, truth_perturb=0.05, sample_rate_hz=FS, seed=5)
+    bag = write_bag(tmp_path / 'bag', records(simulator.synthesize('runup:500:3300:12s')))
+    forked, local = tmp_path / 'forked' / 'replay.rrd', tmp_path / 'local' / 'replay.rrd'
+    bad = tmp_path / 'folder'
+    bad.mkdir()
+    done = subprocess.run([sys.executable, '-c', SCRIPT, str(bag), CONFIG, str(forked),
+                           str(local), str(bad)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report['rerun_loaded'] is False
+    assert report['error'].startswith(f'replay dashboard process failed: rerun_path {bad}: '
+                                      'the .rrd cannot be written'), report['error']
+    want, got = _content(local), _content(forked)
+    assert len(want) > 20 and {'/speed/xhd', '/signal/pb_y', '/spectrum/pb_y',
+                               '/waterfall/time/pb_y', '/campbell/operating_point'} <= set(want)
+    assert set(got) == set(want)
+    for entity in want:
+        if entity != '/__properties':  # the recording's wall-clock start time
+            assert got[entity] == want[entity], entity
+
+
+class _Recorder:
+    """A dashboard view that keeps what it is given."""
+
+    def __init__(self):
+        self.records = []
+        self.dropped = 0
+
+    def log_now(self, record):
+        self.records.append(record)
+
+    def close(self, timeout_s=10.0):
+        pass
+
+
+@pytest.mark.parametrize('fs, lengths', [(10_000.0, [1234, 777, 20, 3, 4001]),
+                                         (2048.0, [1024, 1024, 1025, 1023]),
+                                         (300.0, [17, 5])])
+def test_blocks_decimated_as_they_come_equal_the_joined_blocks_decimated(monkeypatch, tmp_path,
+                                                                         fs, lengths):
+    """Contiguous blocks of any lengths: the samples and times the view keeps of them joined."""
+    recorder = _Recorder()
+    monkeypatch.setattr(alarm_replay, 'open_dashboard', lambda *args: recorder)
+    dashboard = alarm_replay._Dashboard(str(tmp_path / 'replay.rrd'), None)
+    rng = np.random.default_rng(1)
+    stamp, blocks = 10**18, []
+    for n in lengths:
+        samples = rng.standard_normal((n, 2)).astype(np.float32)
+        block = VibrationBlock(stamp, fs, ('a', 'b'), samples)
+        blocks.append(block)
+        dashboard.add(block, ComparatorOutput())
+        stamp += block.duration_ns
+    dashboard.close()
+    [signal] = recorder.records
+    assert isinstance(signal, DecimatedSignal)
+    # What RerunView logged of the joined blocks before: every step-th sample, from the first.
+    step = max(1, int(fs // 500.0))
+    joined = np.concatenate([b.samples for b in blocks])
+    np.testing.assert_array_equal(signal.samples, joined[::step])
+    assert (signal.stamp_ns, signal.period_ns) == (blocks[0].stamp_ns, int(step * 1e9 / fs))
+    assert signal_decimation(fs, 500.0) == (step, signal.period_ns)
+
+
+def test_blocks_not_contiguous_are_separate_signals(monkeypatch, tmp_path):
+    """A gap between blocks ends a signal: the next starts at its own block's stamp."""
+    recorder = _Recorder()
+    monkeypatch.setattr(alarm_replay, 'open_dashboard', lambda *args: recorder)
+    dashboard = alarm_replay._Dashboard(str(tmp_path / 'replay.rrd'), None)
+    first = VibrationBlock(0, 10_000.0, ('a',), np.arange(30, dtype=np.float32)[:, None])
+    second = VibrationBlock(first.duration_ns + 10**6, 10_000.0, ('a',),
+                            np.arange(30, 60, dtype=np.float32)[:, None])
+    dashboard.add(first, ComparatorOutput())
+    dashboard.add(second, ComparatorOutput())
+    dashboard.close()
+    assert [s.stamp_ns for s in recorder.records] == [0, second.stamp_ns]
+    assert [s.samples[:, 0].tolist() for s in recorder.records] == [[0, 20], [30, 50]]
+
+
+def test_dashboard_process_that_failed_says_so(tmp_path, monkeypatch):
+    """A child that cannot write the .rrd: close() raises one line naming rerun_path."""
+    from rotor_monitor.offline import dashboard_process
+    monkeypatch.setattr(dashboard_process, '_local_view', _failing_view)
+    process = dashboard_process.DashboardProcess(str(tmp_path), None, {})
+    for _ in range(3 * dashboard_process.BATCH_RECORDS):  # sends into a pipe nobody reads
+        process.log_now(ComparatorOutput())
+    with pytest.raises(RotorModelError, match=r'^replay dashboard process failed: rerun_path '):
+        process.close(timeout_s=30.0)
+
+
+def _failing_view(path, prediction, options):
+    raise RotorModelError(f'rerun_path {path}: the .rrd cannot be written (test)')
