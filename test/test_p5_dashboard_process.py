@@ -29,7 +29,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 # In a fresh interpreter: the forked replay, whether Rerun got loaded, a bad rerun_path,
 # then the replay logging in its own process (which loads Rerun).
-SCRIPT = r'''
+SCRIPT = r"""
 import json, sys
 from rotor_model.errors import RotorModelError
 from rotor_monitor.offline.replay import replay, ReplaySettings
@@ -43,7 +43,7 @@ except RotorModelError as err:
     error = str(err)
 replay(bag, config, ReplaySettings(progress=False, parallel=False, rerun_path=local))
 print(json.dumps({'rerun_loaded': loaded, 'error': error}))
-'''
+"""
 
 
 def _ints(column):

@@ -56,9 +56,9 @@ class _Dashboard:
     def __init__(self, path: str, prediction: Prediction, parallel: bool = False):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         # Every record logged as given, no queue: offline nothing must be dropped.
-        self.view = open_dashboard(str(path), prediction, dict(
-            recording_id='replay', waterfall_period_s=RERUN_WATERFALL_S,
-            column_rows=RERUN_COLUMN_ROWS, decimate_hz=DECIMATE_HZ), parallel)
+        self.view = open_dashboard(str(path), prediction, {
+            'recording_id': 'replay', 'waterfall_period_s': RERUN_WATERFALL_S,
+            'column_rows': RERUN_COLUMN_ROWS, 'decimate_hz': DECIMATE_HZ}, parallel)
         self._speed_due_ns: Optional[int] = None
         self._output_due_ns: Optional[int] = None
         # The pending contiguous blocks: the first, the last, their decimated samples.
