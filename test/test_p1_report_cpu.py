@@ -7,14 +7,20 @@ The report figures' cheaper drawing draws what matplotlib draws (issue 15, secti
   straight and turned);
 * images: ``cell_image`` draws the cells ``pcolormesh(shading='nearest')``
   draws - same colour in every cell, same limits, masked cells grey - as an
-  image of the axes' pixels.
+  image of the axes' pixels;
+* PNG: ``rgb_png`` (rows unfiltered) decodes to the canvas' pixels.
 """
+import io
+
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
+from matplotlib.text import Text
 import numpy as np
+from PIL import Image
 import pytest
 from rotor_monitor.offline import report_canvas
+from rotor_monitor.offline.report_figures import rgb_png
 from rotor_monitor.offline.report_layout import DPI, report_figure
 from rotor_monitor.offline.report_speed_maps import _image_cmap, cell_image, NO_DATA_COLOUR
 from scipy.ndimage import binary_dilation
@@ -59,6 +65,11 @@ def test_report_texts_skip_the_glyph_path_and_land_where_matplotlib_puts_them(mo
     _texts(theirs)
     theirs_ink = _ink(theirs)
     assert glyph_draws, 'the reference is drawn by matplotlib itself'
+    # measured alike (extents and font heights from the cache): laid out to the same float
+    for mine, reference in zip(ours.findobj(Text), theirs.findobj(Text)):
+        assert mine.get_text() == reference.get_text()
+        if mine.get_text() and mine.get_visible():
+            assert mine.get_window_extent().bounds == reference.get_window_extent().bounds
     near = np.ones((3, 3), bool)  # one pixel around
     assert ours_ink.sum() == pytest.approx(theirs_ink.sum(), rel=0.05)
     assert not (ours_ink & ~binary_dilation(theirs_ink, near)).any()
@@ -70,11 +81,12 @@ def test_a_string_is_laid_out_once_per_process_whatever_the_figure():
     first = report_figure(6.0, 4.0)
     _texts(first)
     first.canvas.draw()
-    misses = report_canvas._laid_out.cache_info().misses
+    before = report_canvas._laid_out.cache_info()
     second = report_figure(6.0, 4.0)
     _texts(second)
     second.canvas.draw()
-    assert report_canvas._laid_out.cache_info().misses == misses
+    after = report_canvas._laid_out.cache_info()
+    assert after.misses == before.misses and after.hits > before.hits
     assert np.array_equal(np.asarray(first.canvas.buffer_rgba()),
                           np.asarray(second.canvas.buffer_rgba()))
 
@@ -116,3 +128,14 @@ def test_cell_image_draws_the_cells_of_pcolormesh_nearest():
                     else cmap(values[i, j] / 19.0)[:3]
                 assert seen == pytest.approx(expected, abs=1.5 / 255)
     assert image.get_cmap() is cmap and image.norm.vmin == 0.0 and image.norm.vmax == 19.0
+
+
+def test_rgb_png_decodes_to_the_canvas_pixels():
+    """The report's PNG is the drawn canvas, RGB, pixel for pixel."""
+    fig = report_figure(3.0, 2.0)
+    _texts(fig)
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    decoded = Image.open(io.BytesIO(rgb_png(rgba)))
+    assert decoded.mode == 'RGB' and decoded.size == (rgba.shape[1], rgba.shape[0])
+    assert np.array_equal(np.asarray(decoded), rgba[:, :, :3])

@@ -48,6 +48,29 @@ def _laid_out(s: str, prop: FontProperties, dpi: float,
     return font.get_image().copy(), x_offset, width / 64.0, height / 64.0, descent
 
 
+@functools.lru_cache(maxsize=TEXT_CACHE_SIZE)
+def _font_height(prop: FontProperties,
+                 dpi: float) -> tuple[float, float, float] | tuple[None, None, None]:
+    """
+    Return (ascent, descent, line gap) in pixels of ``prop``'s font; None each if unknown.
+
+    What ``Text`` reads from the font's OS/2 table (else its hhea table) for
+    every layout of every text when the renderer does not say; ``prop`` a copy.
+    """
+    font = get_font(fontManager._find_fonts_by_props(prop))
+    head, os2, hhea = (font.get_sfnt_table('head'), font.get_sfnt_table('OS/2'),
+                       font.get_sfnt_table('hhea'))
+    if head is None or (os2 is None and hhea is None):
+        return None, None, None
+    if os2 is not None:
+        ascent, descent, gap = os2['sTypoAscender'], os2['sTypoDescender'], os2['sTypoLineGap']
+    elif hhea is not None:
+        ascent, descent, gap = hhea['ascent'], hhea['descent'], hhea['lineGap']
+    # in Text's order of operations: the same floats to the last bit
+    scale = 1 / head['unitsPerEm'] * prop.get_size_in_points() * dpi / 72
+    return ascent * scale, -descent * scale, gap * scale
+
+
 class ReportRenderer(RendererAgg):
     """An Agg renderer that measures and rasterises each distinct plain text once per process."""
 
@@ -58,6 +81,11 @@ class ReportRenderer(RendererAgg):
             return super().get_text_width_height_descent(s, prop, ismath)
         _, _, width, height, descent = _laid_out(s, prop.copy(), self.dpi, True)
         return width, height, descent
+
+    def _get_font_height_metrics(
+            self, prop: FontProperties) -> tuple[float, float, float] | tuple[None, None, None]:
+        """Return the ascent, descent and line gap (pixels) of ``prop``'s font, from the cache."""
+        return _font_height(prop.copy(), self.dpi)
 
     def draw_text(self, gc: GraphicsContextBase, x: float, y: float, s: str,
                   prop: FontProperties, angle: float, ismath: bool | str = False,

@@ -18,7 +18,9 @@ page embeds.
 import base64
 import io
 import math
+import struct
 from typing import TYPE_CHECKING
+import zlib
 
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -26,7 +28,6 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogFormatter
 from matplotlib.transforms import offset_copy
 import numpy as np
-from PIL import Image
 from rotor_model.results import CriticalSpeed
 from rotor_monitor.analysis.order_store import displacement_amplitude
 from rotor_monitor.analysis.order_tracking import DIRECTIONS
@@ -57,6 +58,29 @@ POLAR_FLOOR = 0.1
 # zlib level of the PNGs: 1 is 2x faster than the default 6 and, on the report's flat-coloured
 # plots and noisy images, costs about a tenth more bytes.
 PNG_COMPRESS_LEVEL = 1
+PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    """Return one PNG chunk: length, type, data and the CRC of type and data."""
+    return struct.pack('>I', len(data)) + kind + data + struct.pack('>I', zlib.crc32(kind + data))
+
+
+def rgb_png(rgba: np.ndarray, level: int = PNG_COMPRESS_LEVEL) -> bytes:
+    """
+    Return the PNG (8-bit RGB, alpha dropped) of an image ``rgba`` (rows, columns, 4) uint8.
+
+    Rows unfiltered (filter type 0), deflated at zlib ``level``: PIL tries the
+    five PNG filters on every row, which costs more than the deflate itself;
+    on the report's flat-coloured plots the files come out about as small.
+    """
+    rows, columns = rgba.shape[:2]
+    lines = np.zeros((rows, 1 + 3 * columns), np.uint8)  # a filter-type byte (0) per row
+    lines[:, 1:] = rgba[:, :, :3].reshape(rows, 3 * columns)
+    header = struct.pack('>IIBBBBB', columns, rows, 8, 2, 0, 0, 0)  # 8-bit RGB, no interlace
+    return (PNG_SIGNATURE + _png_chunk(b'IHDR', header)
+            + _png_chunk(b'IDAT', zlib.compress(lines.tobytes(), level))
+            + _png_chunk(b'IEND', b''))
 
 
 def png_base64(fig: Figure, dpi: int = DPI, crop: bool = True) -> str:
@@ -67,19 +91,18 @@ def png_base64(fig: Figure, dpi: int = DPI, crop: bool = True) -> str:
     False for a figure laid out to its size (:mod:`report_layout`), drawn once
     and stored as RGB (no alpha: the figures are opaque).
     """
-    buffer = io.BytesIO()
     if crop:
+        buffer = io.BytesIO()
         fig.savefig(buffer, format='png', dpi=dpi, bbox_inches='tight',
                     pil_kwargs={'compress_level': PNG_COMPRESS_LEVEL})
+        png = buffer.getvalue()
     else:
         canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
         if fig.dpi != dpi:
             fig.set_dpi(dpi)
         canvas.draw()
-        rgba = Image.frombuffer('RGBA', canvas.get_width_height(physical=True),
-                                canvas.buffer_rgba(), 'raw', 'RGBA', 0, 1)
-        rgba.convert('RGB').save(buffer, format='png', compress_level=PNG_COMPRESS_LEVEL)
-    return base64.b64encode(buffer.getvalue()).decode('ascii')
+        png = rgb_png(np.asarray(canvas.buffer_rgba()))
+    return base64.b64encode(png).decode('ascii')
 
 
 class PlainLogFormatter(LogFormatter):
