@@ -6,13 +6,15 @@ one :class:`CriticalBand` per critical speed and keeps a :class:`Stay` for
 each band the speed is inside. At 100 Hz most speed samples change no
 band's state: :func:`band_edges` are the speeds where one can change, and
 :class:`QuietLimits` what can end a run of such quiet steps (a dwell trip,
-the end of an off delay).
+the end of an off delay), :func:`quiet_pending` takes such steps.
 """
-from collections.abc import Collection
+import bisect
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 import math
 
 from rotor_model.results import CriticalSpeed
+from rotor_model.units import NS
 
 # Relative distance from an edge (see band_edges) inside which a step is not taken as quiet, and
 # the largest margin (%) edges are kept for (1 - k/100 keeps its digits).
@@ -100,3 +102,57 @@ def band_edges(bands: list[CriticalBand], hysteresis_pct: float) -> list[float] 
                 return None
             edges += [critical / (1.0 + pct / 100.0), critical / (1.0 - pct / 100.0)]
     return sorted(edges)
+
+
+@dataclass(frozen=True)
+class QuietBounds:
+    """
+    The settings a quiet step is tested against (the CriticalSpeedConfig's, in ns).
+
+    ``dwell_ns``, ``max_inside_ns``, ``off_delay_ns`` dwell_time_s,
+    max_inside_time_s, off_delay_s; ``max_acceleration_rpm_s`` faster speed
+    changes are implausible.
+    """
+
+    dwell_ns: float
+    max_inside_ns: float
+    off_delay_ns: float
+    max_acceleration_rpm_s: float
+
+
+def quiet_pending(edges: list[float], bounds: QuietBounds, limits: QuietLimits, last_ns: int,
+                  last_rpm: float, pending_ns: int, stamps_ns: Sequence[int],
+                  rpm: Sequence[float], steady: Sequence[bool]) -> int | None:
+    """
+    Return the quasi-steady time (ns) pending after quiet steps to each speed; None if one is not.
+
+    From the last speed (``last_ns``, ``last_rpm``) with ``pending_ns``
+    pending, through ``stamps_ns`` (n,) increasing, ``rpm`` (n,) and
+    whether each step was quasi-steady, ``steady`` (n,). A step is quiet
+    when it is plausible, no edge of ``edges`` (:func:`band_edges`) lies between its two speeds
+    (no band is entered, left or passed, every stay keeps its side of
+    margin + hysteresis) and no stay of ``limits`` is due to trip or to end
+    its off delay: it changes no band's state, and each stay inside gains
+    the step as quasi-steady time, pending for all of them.
+    """
+    left, right = bisect.bisect_left, bisect.bisect_right
+    most_steady_ns, first_entry_ns = limits.most_steady_ns, limits.first_entry_ns
+    first_outside_ns = limits.first_outside_ns
+    max_acceleration = bounds.max_acceleration_rpm_s
+    for stamp_ns, value, is_steady in zip(stamps_ns, rpm, steady):
+        if stamp_ns <= last_ns or \
+                abs(value - last_rpm) / ((stamp_ns - last_ns) / NS) > max_acceleration:
+            return None
+        low, high = (last_rpm, value) if last_rpm <= value else (value, last_rpm)
+        if not (low > 0.0 and high < math.inf) or \
+                left(edges, low * (1.0 - EDGE_SLACK)) != right(edges, high * (1.0 + EDGE_SLACK)):
+            return None
+        if is_steady:
+            pending_ns += stamp_ns - last_ns
+        if most_steady_ns is not None and (most_steady_ns + pending_ns >= bounds.dwell_ns or
+                                           stamp_ns - first_entry_ns >= bounds.max_inside_ns):
+            return None
+        if first_outside_ns is not None and not stamp_ns - first_outside_ns < bounds.off_delay_ns:
+            return None
+        last_ns, last_rpm = stamp_ns, value
+    return pending_ns

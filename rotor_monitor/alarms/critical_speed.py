@@ -9,6 +9,7 @@ inside longer than ``max_inside_time_s`` at any rate. A pass (entry on one side,
 on the other) is reported as an event; a sweep through a wide margin is no trip.
 """
 import bisect
+from collections.abc import Sequence
 from dataclasses import dataclass
 import math
 
@@ -19,7 +20,8 @@ from rotor_monitor.alarms.common import fmt
 from rotor_monitor.alarms.critical_bands import (
     band_edges,
     CriticalBand,
-    EDGE_SLACK,
+    quiet_pending,
+    QuietBounds,
     QuietLimits,
     Stay,
 )
@@ -128,8 +130,8 @@ class CriticalSpeedMonitor:
         self._last_rpm = math.nan
         self._stale = True
         self.rate = SpeedRate()
-        self._dwell_ns = config.dwell_time_s * NS
-        self._max_inside_ns = config.max_inside_time_s * NS
+        self._bounds = QuietBounds(config.dwell_time_s * NS, config.max_inside_time_s * NS,
+                                   config.off_delay_s * NS, config.max_acceleration_rpm_s)
         self.implausible = 0
         self.last_event = ''
 
@@ -182,7 +184,7 @@ class CriticalSpeedMonitor:
         cfg = self.config
         # One rate for every band of this step; NaN (no rate yet) counts as steady: the safe side.
         steady = not abs(self.rate.rpm_s) >= cfg.steady_rate_rpm_s
-        if not was_stale and self._settled and self._quiet_step(stamp_ns, rpm, steady):
+        if not was_stale and self._settled and self._quiet_steps((stamp_ns,), (rpm,), (steady,)):
             self._last_ns, self._last_rpm = stamp_ns, rpm
             return events
         before = STALE if was_stale else self.level
@@ -204,8 +206,8 @@ class CriticalSpeedMonitor:
                 stay.outside_since_ns = None
                 if steady and last_ns is not None:  # always set: a stay began at an earlier sample
                     stay.steady_ns += stamp_ns - last_ns
-                if not stay.tripped and (stay.steady_ns >= self._dwell_ns or
-                                         stamp_ns - stay.entry_ns >= self._max_inside_ns):
+                if not stay.tripped and (stay.steady_ns >= self._bounds.dwell_ns or
+                                         stamp_ns - stay.entry_ns >= self._bounds.max_inside_ns):
                     events.append(self._trip(band, stay, stamp_ns))
             else:
                 events.extend(self._leaving(i, stay, stamp_ns, rpm, offset_pct))
@@ -215,33 +217,43 @@ class CriticalSpeedMonitor:
             events.append(self._level_event(stamp_ns))
         return events
 
-    def _quiet_step(self, stamp_ns: int, rpm: float, steady: bool) -> bool:
+    def quiet_run(self, stamps_ns: list[int], rpm: list[float]) -> bool:
         """
-        Take a step that changes no band's state; return False (nothing done) for a full step.
+        Take a run of speeds as :meth:`update` would if every step were quiet.
 
-        The common step at 100 Hz: no edge (:func:`band_edges`) lies between
-        the last speed and ``rpm``, so no band is entered, left or passed and
-        every stay keeps its side of margin + hysteresis. Each stay inside
-        gains the step as quasi-steady time, as in the full step, kept in
-        ``_pending_steady_ns`` for all of them until the next full step or
-        status. A stay due to trip or to end its off delay needs the full step.
+        ``stamps_ns`` (n,) increasing, ``rpm`` (n,). True: done, each one a
+        quiet step (no event, no level change, none implausible). False:
+        nothing done, feed them to :meth:`update` one by one.
         """
-        edges, last_ns, last_rpm = self._edges, self._last_ns, self._last_rpm
-        low, high = (last_rpm, rpm) if last_rpm <= rpm else (rpm, last_rpm)
-        if edges is None or last_ns is None or not (low > 0.0 and high < math.inf) or \
-                bisect.bisect_left(edges, low * (1.0 - EDGE_SLACK)) != \
-                bisect.bisect_right(edges, high * (1.0 + EDGE_SLACK)):
+        if self._stale or not self._settled:
+            return False
+        state = self.rate.state()
+        rates = self.rate.extend(stamps_ns, rpm)
+        if rates is None:
+            return False
+        steady_rate = self.config.steady_rate_rpm_s
+        if not self._quiet_steps(stamps_ns, rpm, [not abs(r) >= steady_rate for r in rates]):
+            self.rate.restore(state)
+            return False
+        self._last_ns, self._last_rpm = stamps_ns[-1], rpm[-1]
+        return True
+
+    def _quiet_steps(self, stamps_ns: Sequence[int], rpm: Sequence[float],
+                     steady: Sequence[bool]) -> bool:
+        """
+        Take steps that change no band's state (:func:`quiet_pending`); False: none taken.
+
+        The common step at 100 Hz. Their quasi-steady time is kept in
+        ``_pending_steady_ns`` for every stay inside until the next full step.
+        """
+        if self._edges is None or self._last_ns is None:
             return False
         limits = self._limits
         if limits is None:
             limits = self._limits = QuietLimits.of(self._stays.values())
-        pending = self._pending_steady_ns + (stamp_ns - last_ns if steady else 0)
-        if limits.most_steady_ns is not None and (
-                limits.most_steady_ns + pending >= self._dwell_ns or
-                stamp_ns - limits.first_entry_ns >= self._max_inside_ns):
-            return False
-        if limits.first_outside_ns is not None and \
-                not stamp_ns - limits.first_outside_ns < self.config.off_delay_s * NS:
+        pending = quiet_pending(self._edges, self._bounds, limits, self._last_ns, self._last_rpm,
+                                self._pending_steady_ns, stamps_ns, rpm, steady)
+        if pending is None:
             return False
         self._pending_steady_ns = pending
         return True
@@ -299,7 +311,7 @@ class CriticalSpeedMonitor:
         """Return the dwell event of ``band`` (quasi-steady or whole time inside)."""
         cfg = self.config
         stay.tripped = True
-        if stay.steady_ns >= self._dwell_ns:
+        if stay.steady_ns >= self._bounds.dwell_ns:
             return self._event(stamp_ns, ERROR, 'critical_dwell',
                                f'dwelling {stay.steady_ns / NS:.1f} s quasi-steady '
                                f'(|dN/dt| < {cfg.steady_rate_rpm_s:g} rpm/s) within '

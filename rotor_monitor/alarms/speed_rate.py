@@ -50,6 +50,42 @@ class SpeedRate:
         estimated_ns = self._estimated_ns
         if estimated_ns is not None and stamp_ns - estimated_ns < self.update_ns:
             return
+        self._estimate(stamp_ns)
+
+    def extend(self, stamps_ns: list[int], rpm: list[float]) -> list[float] | None:
+        """
+        Add samples as :meth:`append` one by one would; return the rate after each (rpm/s).
+
+        ``stamps_ns`` increasing after the last sample, ``rpm`` the same
+        length. None, and nothing added, when they do not fit in the free
+        capacity (append them one by one: the oldest are dropped first).
+        """
+        size, n = self._size, len(stamps_ns)
+        if size + n > self._t.size:
+            return None
+        self._t[size:size + n] = stamps_ns
+        self._rpm[size:size + n] = rpm
+        rates = []
+        update_ns = self.update_ns
+        for stamp_ns in stamps_ns:
+            size += 1
+            self._size = size
+            estimated_ns = self._estimated_ns
+            if estimated_ns is None or stamp_ns - estimated_ns >= update_ns:
+                self._estimate(stamp_ns)
+            rates.append(self._rate)
+        return rates
+
+    def state(self) -> tuple[int, float, int | None]:
+        """Return what :meth:`restore` needs to undo the samples added after this call."""
+        return self._size, self._rate, self._estimated_ns
+
+    def restore(self, state: tuple[int, float, int | None]) -> None:
+        """Undo every sample added (by :meth:`extend`) since :meth:`state` gave ``state``."""
+        self._size, self._rate, self._estimated_ns = state
+
+    def _estimate(self, stamp_ns: int) -> None:
+        """Re-estimate the rate over the window ending at ``stamp_ns``, the newest sample."""
         first = int(np.searchsorted(self._t[:self._size], stamp_ns - self.window_ns))
         # A speed slower than one sample per window: the last two samples.
         first = max(min(first, self._size - 2), 0)

@@ -21,7 +21,8 @@ tach costs little. The shaft angle for the 1x phase is the order tracker's
 gap longer than the stale timeout).
 """
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 import math
 from typing import Optional
 
@@ -40,6 +41,7 @@ from rotor_monitor.alarms import (
     SetpointConfig,
     VibrationLevelMonitor,
 )
+from rotor_monitor.analysis.comparator_output import ComparatorOutput, OrderFrame, PeakFrame
 from rotor_monitor.analysis.dsp import (
     band_weights,
     order_amplitudes,
@@ -100,51 +102,6 @@ class ComparatorConfig:
     speed_history_s: float = 10.0
     order_tracks: bool = True
     stamps: StampWindowConfig = StampWindowConfig()
-
-
-@dataclass
-class OrderFrame:
-    """
-    Order tracks of one spectrum segment.
-
-    ``orders`` (n_orders,); ``amplitude`` (n_orders, n_channels) peak
-    acceleration m/s^2; ``phase_deg`` same shape, against the shaft angle
-    (NaN without a measured angle); ``speed_rpm`` reference speed.
-    """
-
-    stamp_ns: int
-    speed_rpm: float
-    orders: np.ndarray
-    amplitude: np.ndarray
-    phase_deg: np.ndarray
-
-
-@dataclass
-class PeakFrame:
-    """Measured resonance-candidate peaks of one segment: ``freqs_hz`` (k,), at ``speed_rpm``."""
-
-    stamp_ns: int
-    speed_rpm: float
-    freqs_hz: np.ndarray
-
-
-@dataclass
-class ComparatorOutput:
-    """
-    What one call produced: alarm log entries and data for the views.
-
-    ``rejected`` '' or why the record was not used (a StampWindow kind,
-    the SensorHealthMonitor's 'time_backwards', 'nonfinite', 'implausible',
-    'malformed', or 'channel_limit': more than MAX_CHANNELS channel names).
-    """
-
-    events: list[AlarmEvent] = field(default_factory=list)
-    spectra: list[SpectrumFrame] = field(default_factory=list)
-    overall: list[list[OverallLevel]] = field(default_factory=list)
-    orders: list[OrderFrame] = field(default_factory=list)
-    peaks: list[PeakFrame] = field(default_factory=list)
-    channels: tuple[str, ...] = ()
-    rejected: str = ''
 
 
 def _row_median(values: np.ndarray) -> np.ndarray:
@@ -241,6 +198,40 @@ class Comparator:
         if events:
             out.events.extend(e for e in events if e.kind != 'level')
         return self._finish(out, speed_only=True)
+
+    def on_speed_run(self, samples: Sequence[SpeedSample]) -> bool:
+        """
+        Feed a run of SpeedSamples at once if :meth:`on_speed` would give no output for any.
+
+        True: done, as on_speed one by one (no event, no rejection, no
+        level change). False: nothing done; feed them to on_speed. The
+        common run between two clock ticks: in-order, finite, plausible
+        speeds from a fresh tach that cross no critical-speed band edge.
+        """
+        ref = self.config.reference_shaft
+        names = samples[0].names
+        if ref and ref not in names or not names or \
+                any(s.names is not names and s.names != names for s in samples):
+            return False
+        index = names.index(ref) if ref else 0
+        stamps = [s.stamp_ns for s in samples]
+        omegas = [float(s.velocity_rad_s[index]) for s in samples]
+        health = self.health
+        if self._last_critical != self.critical.level or not self.stamps.accepts(stamps) or \
+                not health.speeds_fresh(stamps, omegas, self.channels) or \
+                self._last_health is not health.levels(self.channels):
+            return False
+        rpms = [omega * RPM_PER_RAD_S for omega in omegas]
+        if not self.critical.quiet_run(stamps, rpms):
+            return False
+        self.stamps.take(stamps)
+        health.take_speeds(stamps)
+        append = self._speed.append
+        for sample, stamp_ns, omega in zip(samples, stamps, omegas):
+            position = sample.position_rad
+            append(stamp_ns, omega, None if position is None else float(position[index]))
+        self.speed_rpm = rpms[-1]
+        return True
 
     def on_vibration(self, block: VibrationBlock) -> ComparatorOutput:
         """Feed one VibrationBlock; return events, spectra, overall levels, orders, peaks."""

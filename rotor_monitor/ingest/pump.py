@@ -61,9 +61,11 @@ class IngestPump:
     ``open_source`` callable returning a new Source; ``assembler`` a
     BlockAssembler; ``on_speed`` / ``on_vibration`` called with each
     SpeedSample / VibrationBlock; ``on_time`` (optional) with the source's
-    recorded time in ns (for /clock); ``log`` (optional) with one-line
-    messages. ``state`` is RUNNING, RECONNECTING, FINISHED or FAILED and
-    ``error`` the last problem in words.
+    recorded time in ns (for /clock); ``on_speeds`` (optional) with runs of
+    consecutive decoded SpeedSamples and their recorded times
+    (``on_speeds(times_ns, samples)`` instead of on_time and on_speed for
+    each); ``log`` (optional) with one-line messages. ``state`` is RUNNING,
+    RECONNECTING, FINISHED or FAILED and ``error`` the last problem in words.
     """
 
     def __init__(self, open_source: Callable[[], Source], assembler: BlockAssembler,
@@ -71,12 +73,18 @@ class IngestPump:
                  on_vibration: Callable[[VibrationBlock], object],
                  on_time: Optional[Callable[[int], object]] = None,
                  log: Optional[Callable[[str], object]] = None,
-                 backoff: Backoff = Backoff()) -> None:
+                 backoff: Backoff = Backoff(),
+                 on_speeds: Optional[Callable[[list[int], list[SpeedSample]], object]] = None
+                 ) -> None:
         self.open_source = open_source
         self.assembler = assembler
         self.on_speed = on_speed
         self.on_vibration = on_vibration
         self.on_time = on_time
+        self.on_speeds = on_speeds
+        # The run of SpeedSamples (and their recorded times) not yet handed to on_speeds.
+        self._run_times: list[int] = []
+        self._run: list[SpeedSample] = []
         self.log = log or (lambda text: None)
         self.backoff = backoff
         self.state = RECONNECTING
@@ -105,12 +113,23 @@ class IngestPump:
         source = self.source if self.source is not None else self._connect(timeout)
         if source is None:
             return self.state not in (FINISHED, FAILED)
+        speeds = self.on_speeds
         try:
             for i in range(batch):
-                item = source.recv(timeout if i == 0 else 0.0)
+                try:
+                    item = source.recv(timeout if i == 0 else 0.0)
+                except BaseException:
+                    self._hand_run()  # what came before, as if handed on one by one
+                    raise
                 if item is None:
                     break
+                if speeds is not None and type(item) is SpeedSample:
+                    self._run_times.append(source.time_ns)
+                    self._run.append(item)
+                    continue
+                self._hand_run()
                 self._handle(item)
+            self._hand_run()
             if source.finished:
                 self._end_of_replay()
         except SourceError as err:
@@ -130,6 +149,17 @@ class IngestPump:
             else:
                 self._drop_source(f'unexpected error on {text}')
         return self.state not in (FINISHED, FAILED)
+
+    def _hand_run(self) -> None:
+        """Hand the run of SpeedSamples collected to on_speeds (emptied first)."""
+        run = self._run
+        if run and self.on_speeds is not None:
+            times = self._run_times
+            self._run, self._run_times = [], []
+            self.last_item_wall = time.monotonic()
+            self.assembler.counters.speed_samples += len(run)
+            self.records += len(run)
+            self.on_speeds(times, run)
 
     def _handle(self, item):
         self.last_item_wall = time.monotonic()
@@ -254,7 +284,7 @@ def probe_recording(pump: IngestPump) -> None:
     """
     found = []
     pump.on_speed = pump.on_vibration = found.append
-    pump.on_time = None
+    pump.on_time = pump.on_speeds = None
     while not found and pump.step(timeout=0.0, batch=64):
         pass
     pump.stop()

@@ -113,6 +113,37 @@ class StampWindow:
         counts[kind] += 1
         return kind
 
+    def accepts(self, stamps_ns: list[int], clocks_ns: list[int] | None = None) -> bool:
+        """
+        Whether :meth:`check` would accept every stamp of a run (changes nothing).
+
+        ``stamps_ns`` (n,) int; ``clocks_ns`` (n,) the clock given to
+        :meth:`tick` before each check (all > 0), None: the clock stays.
+        True: :meth:`take` does what the ticks and checks would.
+        """
+        clock, last, window_ns = self.clock_ns, self.last_ns, self._window_ns
+        offset = self.offset_ns
+        for i, stamp_ns in enumerate(stamps_ns):
+            if clocks_ns is not None:
+                clock = clocks_ns[i]
+                if clock <= 0:
+                    return False
+            reference = last if clock is None else clock + offset
+            if reference is not None and not -window_ns <= stamp_ns - reference <= window_ns:
+                return False
+            if last is None or stamp_ns > last:
+                last = stamp_ns
+        return True
+
+    def take(self, stamps_ns: list[int], clocks_ns: list[int] | None = None) -> None:
+        """Tick and check a run :meth:`accepts` passed, as :meth:`tick` and :meth:`check` would."""
+        if clocks_ns is not None:
+            self.clock_ns = int(clocks_ns[-1])
+        self._candidate_ns, self._run = None, 0
+        latest = int(max(stamps_ns))
+        if self.last_ns is None or latest > self.last_ns:
+            self.last_ns = latest
+
     def _accept(self, stamp_ns: int) -> None:
         self._candidate_ns, self._run = None, 0
         last = self.last_ns

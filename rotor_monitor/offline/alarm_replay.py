@@ -39,6 +39,8 @@ RERUN_WATERFALL_S = 10.0
 RERUN_COLUMN_ROWS = 4096
 # Bag time (s) of contiguous signal sent to replay.rrd in one send_columns call per channel.
 RERUN_SIGNAL_S = 20.0
+# The comparator's output for a speed sample of a run it took whole: nothing (never changed).
+_NOTHING = ComparatorOutput()
 
 
 class _Dashboard:
@@ -216,6 +218,47 @@ class AlarmReplay:
         c.speed_last_ns = stamp_ns
         if self._dashboard is not None:
             self._dashboard.add(sample, out)
+
+    def on_speeds(self, times_ns: list[int], samples: list[SpeedSample]) -> None:
+        """
+        Feed SpeedSamples with their recording times, as on_time and on_speed for each would.
+
+        The samples between two clock ticks go to the comparator as one run
+        where it can take them so (:meth:`Comparator.on_speed_run`).
+        """
+        n, i = len(samples), 0
+        while i < n:
+            self.on_time(times_ns[i])
+            next_tick_ns = self.next_tick_ns
+            j = i + 1
+            while j < n and next_tick_ns is not None and times_ns[j] < next_tick_ns:
+                j += 1
+            if j - i > 1 and self.comparator.on_speed_run(samples[i:j]):
+                self._took(samples[i:j])
+            else:
+                for k in range(i, j):  # their times are before the next tick: no on_time
+                    self.on_speed(samples[k])
+            i = j
+
+    def _took(self, samples: list[SpeedSample]) -> None:
+        """Add a run the comparator took to the coverage and .rrd, as on_speed for each would."""
+        c = self.coverage
+        stamps = [s.stamp_ns for s in samples]
+        c.mark(stamps[0])
+        c.mark(stamps[-1])
+        c.speed_samples += len(stamps)
+        if c.speed_first_ns is None:
+            c.speed_first_ns = stamps[0]
+        # A run the comparator took has finite reference speeds only.
+        last_ns = self._last_speed_ns
+        for stamp_ns in stamps:
+            if last_ns is not None and stamp_ns - last_ns > self._stale_ns:
+                c.speed_gaps.add(last_ns, stamp_ns)
+            last_ns = stamp_ns
+        self._last_speed_ns = c.speed_last_ns = last_ns
+        if self._dashboard is not None:
+            for sample in samples:
+                self._dashboard.add(sample, _NOTHING)
 
     def _add_channels(self, channels: tuple[str, ...]) -> None:
         """

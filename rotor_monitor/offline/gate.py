@@ -12,11 +12,13 @@ import math
 from typing import Optional
 
 from rotor_model.units import RPM_PER_RAD_S
-from rotor_monitor.ingest.stamp_window import JUMPS, StampWindow, StampWindowConfig
+from rotor_monitor.ingest.stamp_window import JUMPS, KINDS, StampWindow, StampWindowConfig
 from rotor_monitor.records import SpeedSample, VibrationBlock
 from rotor_monitor.ros import messages
 
 RECORDING_TIME = 'recording time'
+# A callback taking SpeedSamples (n,) with their recording times (n,) ns: on_speeds(times, samples)
+SpeedRun = Callable[[list[int], list[SpeedSample]], None]
 
 
 def reference_rpm(sample: SpeedSample, reference_shaft: str) -> float:
@@ -56,7 +58,8 @@ class InputGate:
         return not self._time_kind
 
     def _reject(self, topic: str, kind: str) -> bool:
-        counts = self.stamps.counts.setdefault(topic, {})
+        # The window's own kinds too: it counts into the same dict of the topic.
+        counts = self.stamps.counts.setdefault(topic, dict.fromkeys(KINDS, 0))
         counts[kind] = counts.get(kind, 0) + 1
         return False
 
@@ -85,12 +88,38 @@ class InputGate:
             out[RECORDING_TIME] = {JUMPS: jumps}
         return {topic: kinds for topic, kinds in out.items() if kinds}
 
+    def run_passes(self, times_ns: list[int], samples: list[SpeedSample]) -> bool:
+        """
+        Whether each of a run of SpeedSamples would pass, after its recording time (none fails).
+
+        ``times_ns`` (n,) their recording times. True: the run is taken as
+        :meth:`on_time` and :meth:`speed` for each would take it; False:
+        nothing done, give each to on_time and speed.
+        """
+        reference_shaft, max_rpm = self.reference_shaft, self.max_rpm
+        stamps = [sample.stamp_ns for sample in samples]
+        if any(abs(reference_rpm(sample, reference_shaft)) > max_rpm for sample in samples) or \
+                not self.recording.accepts(times_ns) or not self.stamps.accepts(stamps, times_ns):
+            return False
+        self.recording.take(times_ns)
+        self.stamps.take(stamps, times_ns)
+        self._time_kind = ''
+        return True
+
     def callbacks(self, on_speed: Optional[Callable[[SpeedSample], None]],
                   on_vibration: Optional[Callable[[VibrationBlock], None]],
-                  on_time: Optional[Callable[[int], None]] = None) -> tuple[
+                  on_time: Optional[Callable[[int], None]] = None,
+                  on_speeds: Optional[SpeedRun] = None) -> tuple[
                       Callable[[SpeedSample], None], Callable[[VibrationBlock], None],
-                      Callable[[int], None]]:
-        """Return the pump's speed, vibration and time callbacks behind this gate (None: drop)."""
+                      Callable[[int], None], SpeedRun]:
+        """
+        Return the pump's speed, vibration, time and speed-run callbacks behind this gate.
+
+        None drops what it would be given. ``on_speeds(times_ns, samples)``
+        takes SpeedSamples with their recording times as ``on_time`` and
+        ``on_speed`` for each would (default: those, one by one); the run
+        callback hands it the runs that pass whole.
+        """
         def speed(sample: SpeedSample) -> None:
             if self.speed(sample) and on_speed is not None:
                 on_speed(sample)
@@ -102,4 +131,12 @@ class InputGate:
         def clock(time_ns: int) -> None:
             if self.on_time(time_ns) and on_time is not None:
                 on_time(time_ns)
-        return speed, vibration, clock
+
+        def speeds(times_ns: list[int], samples: list[SpeedSample]) -> None:
+            if on_speeds is not None and self.run_passes(times_ns, samples):
+                on_speeds(times_ns, samples)
+                return
+            for time_ns, sample in zip(times_ns, samples):
+                clock(time_ns)
+                speed(sample)
+        return speed, vibration, clock, speeds

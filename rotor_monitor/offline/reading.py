@@ -59,7 +59,16 @@ class RecordingOpener:
 def recording_pump(opener: RecordingOpener, codec: RigCodec, gate: InputGate,
                    on_speed: Optional[Callable[[SpeedSample], None]],
                    on_vibration: Optional[Callable[[VibrationBlock], None]],
-                   on_time: Optional[Callable[[int], None]] = None) -> IngestPump:
-    """Return an IngestPump over ``opener`` whose records and times pass through ``gate``."""
-    speed, vibration, clock = gate.callbacks(on_speed, on_vibration, on_time)
-    return IngestPump(opener, BlockAssembler(codec), speed, vibration, on_time=clock)
+                   on_time: Optional[Callable[[int], None]] = None,
+                   on_speeds: Optional[Callable[[list[int], list[SpeedSample]], None]] = None
+                   ) -> IngestPump:
+    """
+    Return an IngestPump over ``opener`` whose records and times pass through ``gate``.
+
+    ``on_speeds(times_ns, samples)`` (optional) takes runs of consecutive
+    SpeedSamples with their recording times as ``on_time`` and ``on_speed``
+    for each would.
+    """
+    speed, vibration, clock, speeds = gate.callbacks(on_speed, on_vibration, on_time, on_speeds)
+    return IngestPump(opener, BlockAssembler(codec), speed, vibration, on_time=clock,
+                      on_speeds=speeds if on_speeds is not None else None)

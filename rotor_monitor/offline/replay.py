@@ -200,7 +200,7 @@ def replay(bag: str | Path, rig_config: str | Path | dict | RigConfig,
                                   alarms.on_time)
         else:
             pump = recording_pump(opener, codec, gate, alarms.on_speed, alarms.on_vibration,
-                                  alarms.on_time)
+                                  alarms.on_time, alarms.on_speeds)
         _run_with_progress(pump, alarms.coverage, provenance, bag, settings.progress)
         if alarms.coverage.last_ns is not None:
             alarms.on_time(alarms.coverage.last_ns)
