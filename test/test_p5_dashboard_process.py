@@ -20,10 +20,11 @@ import pyarrow as pa
 import pytest
 from rotor_model.errors import RotorModelError
 from rotor_monitor.analysis.comparator import ComparatorOutput
+from rotor_monitor.analysis.dsp import SpectrumFrame
 import rotor_monitor.offline.alarm_replay as alarm_replay
 from rotor_monitor.records import VibrationBlock
 from rotor_monitor.sim.simulator import RigSimulator
-from rotor_monitor.views.dashboard_feed import DecimatedSignal, signal_decimation
+from rotor_monitor.views.dashboard_feed import DecimatedSignal, shown, signal_decimation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -160,3 +161,16 @@ def test_dashboard_process_that_failed_says_so(tmp_path, monkeypatch):
 
 def _failing_view(path, prediction, options):
     raise RotorModelError(f'rerun_path {path}: the .rrd cannot be written (test)')
+
+
+def test_shown_output_keeps_what_the_view_logs_only():
+    """The last frame of each kind, the spectrum up to max_freq_hz without PSD and samples."""
+    freqs = np.linspace(0.0, 5000.0, 5001)
+    frames = [SpectrumFrame(k, k, freqs, np.full((freqs.size, 2), float(k)),
+                            np.ones((freqs.size, 2)), np.ones((4096, 2))) for k in (1, 2)]
+    out = ComparatorOutput(spectra=frames, overall=[[], []], channels=('a', 'b'))
+    [frame] = shown(out, 1000.0).spectra
+    assert frame.stamp_ns == 2 and frame.freqs_hz.size == 1001 and frame.freqs_hz[-1] == 1000.0
+    np.testing.assert_array_equal(frame.amplitude, frames[1].amplitude[:1001])
+    assert frame.psd.size == 0 and frame.segment.size == 0
+    assert shown(out, 1000.0).channels == ('a', 'b') and len(shown(out, 1000.0).overall) == 1

@@ -24,7 +24,7 @@ from rotor_model.errors import RotorModelError
 from rotor_monitor.analysis.comparator import ComparatorOutput
 from rotor_monitor.offline.order_replay import _end_with_parent, can_fork
 from rotor_monitor.records import Prediction
-from rotor_monitor.views.dashboard_feed import shown
+from rotor_monitor.views.dashboard_feed import MAX_FREQ_HZ, shown
 
 # Records pickled in one pipe send: one send per record would cost more than the record.
 BATCH_RECORDS = 64
@@ -89,6 +89,7 @@ class DashboardProcess:
 
     def __init__(self, path: str, prediction: Prediction, options: dict[str, Any]):
         """Start the child: a RerunView with keywords ``options``, ``prediction`` logged first."""
+        self._max_freq_hz = float(options.get('max_freq_hz', MAX_FREQ_HZ))
         context = multiprocessing.get_context('fork')
         self._conn, child = context.Pipe()
         self._process = context.Process(
@@ -102,7 +103,8 @@ class DashboardProcess:
 
     def log_now(self, record: Any) -> None:
         """Queue one record for the child; send the batch when full."""
-        self._batch.append(shown(record) if isinstance(record, ComparatorOutput) else record)
+        self._batch.append(shown(record, self._max_freq_hz)
+                           if isinstance(record, ComparatorOutput) else record)
         if len(self._batch) >= BATCH_RECORDS:
             self._send()
 

@@ -64,7 +64,12 @@ from rotor_monitor.records import (
     VibrationBlock,
     WARN,
 )
-from rotor_monitor.views.dashboard_feed import DECIMATE_HZ, DecimatedSignal, signal_decimation
+from rotor_monitor.views.dashboard_feed import (
+    DECIMATE_HZ,
+    DecimatedSignal,
+    MAX_FREQ_HZ,
+    signal_decimation,
+)
 from rotor_monitor.views.layout import blueprint, order_name
 from rotor_monitor.views.rerun_columns import (
     ColumnBuffer,
@@ -157,7 +162,8 @@ class RerunView:
     """
 
     def __init__(self, sinks, application_id='rotor_monitor', recording_id=None,
-                 queue_size=256, decimate_hz=DECIMATE_HZ, max_freq_hz=1000.0, waterfall_rows=200,
+                 queue_size=256, decimate_hz=DECIMATE_HZ, max_freq_hz=MAX_FREQ_HZ,
+                 waterfall_rows=200,
                  speed_bins=(0.0, 8000.0, 100.0), start=True, waterfall_period_s=2.0,
                  column_rows=0):
         """Open the sinks and start the worker (unless ``start`` is False)."""
