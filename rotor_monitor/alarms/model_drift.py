@@ -92,18 +92,24 @@ class ModelDriftMonitor:
         one-to-one (see :class:`ModelDriftConfig`).
         """
         cfg = self.config
-        peaks = np.asarray(peaks_hz, dtype=np.float64)
-        if peaks.size and np.size(order_hz):
-            near = np.abs(peaks[:, None] / np.asarray(order_hz)[None, :] - 1.0)
-            peaks = peaks[~np.any(near * 100.0 <= cfg.order_exclusion_pct, axis=1)]
         events: list[AlarmEvent] = []
+        # Python floats: a spectrum has a few peaks, a few order lines and modes, and almost
+        # none can pair; numpy's per-call cost on such arrays is most of the work.
+        orders = [o for o in np.asarray(order_hz, dtype=np.float64).ravel().tolist() if o != 0]
+        limit = cfg.order_exclusion_pct
+        kept = []  # positive peaks not within order_exclusion_pct of an order line
+        for p in np.asarray(peaks_hz, dtype=np.float64).ravel().tolist():
+            if p > 0:
+                for o in orders:
+                    if abs(p / o - 1.0) * 100.0 <= limit:
+                        break
+                else:
+                    kept.append(p)
         f_pred = np.asarray(modes.frequency_hz, dtype=np.float64)
-        if not peaks.size or not f_pred.size:
+        if not self._may_pair(kept, f_pred.tolist(), band_hz):
             return events
-        peaks = peaks[peaks > 0]
+        peaks = np.array(kept)
         valid = np.flatnonzero(f_pred > 0)
-        if not self._may_pair(peaks, f_pred[valid], band_hz):
-            return events
         pairing = pair(peaks, f_pred[valid],
                        separation_tolerance_pct(f_pred[valid], cfg.search_pct),
                        band_hz=band_hz)
@@ -127,24 +133,25 @@ class ModelDriftMonitor:
         self._level = WARN if any(m.alarm.level > OK for m in self._modes.values()) else OK
         return events
 
-    def _may_pair(self, peaks_hz: np.ndarray, predicted_hz: np.ndarray,
+    def _may_pair(self, peaks_hz: list[float], predicted_hz: list[float],
                   band_hz: tuple[float, float] | None) -> bool:
         """
-        Return False when no peak (k,) Hz lies within ``search_pct`` of an in-band mode (n,) Hz.
+        Return False when no peak (Hz, > 0) lies within ``search_pct`` of an in-band mode (Hz).
 
         No mode's tolerance exceeds ``search_pct``, so then nothing pairs:
         most spectra (forced response, noise) are let go without the
-        one-to-one assignment.
+        one-to-one assignment. Modes not above 0 Hz never pair.
         """
-        if band_hz is not None:
-            predicted_hz = predicted_hz[(predicted_hz >= band_hz[0]) &
-                                        (predicted_hz <= band_hz[1])]
-        if not peaks_hz.size or not predicted_hz.size:
-            return False
-        # The ratio as rotor_model.pairing.pair measures it; a hair of slack so that the
-        # last bit of a log1p never decides.
-        ratio = np.abs(np.log(predicted_hz[None, :] / peaks_hz[:, None]))
-        return bool(np.any(ratio <= math.log1p(self.config.search_pct / 100.0) * (1 + 1e-9)))
+        lo, hi = (0.0, math.inf) if band_hz is None else band_hz
+        # |log(f / p)| <= log1p(search_pct / 100) as rotor_model.pairing.pair measures it,
+        # as a ratio; a hair of slack so that the last bit of a log never decides.
+        reach = math.exp(math.log1p(self.config.search_pct / 100.0) * (1 + 1e-9))
+        for f in predicted_hz:
+            if f > 0 and lo <= f <= hi:
+                for p in peaks_hz:
+                    if f <= p * reach and p <= f * reach:
+                        return True
+        return False
 
     @property
     def level(self) -> AlarmLevel:

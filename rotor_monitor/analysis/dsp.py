@@ -237,15 +237,13 @@ def pick_peaks(freqs_hz: np.ndarray, spectrum: np.ndarray, count: int = 8,
     level = np.log10(np.maximum(spectrum[first:last], TINY))
     level *= 10.0
     idx, prominence = _prominent_peaks(level, prominence_db)
-    freqs = freqs_hz[first:last]
-    idx_keep = (idx >= inside - first) & (idx < beyond - first)  # lo <= freqs[idx] <= hi
-    idx, prominence = idx[idx_keep], prominence[idx_keep]
+    # A peak lies between its two neighbours, so within [inside, beyond): lo <= f <= hi.
     idx = idx[np.argsort(prominence)[::-1][:count]]
     left, mid, right = level[idx - 1], level[idx], level[idx + 1]
     denom = left - 2 * mid + right
     shift = np.where(denom < 0, 0.5 * (left - right) / np.where(denom < 0, denom, -1.0), 0.0)
     df = freqs_hz[1] - freqs_hz[0]
-    return freqs[idx] + shift * df, spectrum[first:last][idx]
+    return freqs_hz[first:last][idx] + shift * df, spectrum[first:last][idx]
 
 
 def _prominent_peaks(level: np.ndarray, prominence: float) -> tuple[np.ndarray, np.ndarray]:
@@ -257,7 +255,7 @@ def _prominent_peaks(level: np.ndarray, prominence: float) -> tuple[np.ndarray, 
     a peak is a sample above both neighbours, found in one vectorised
     comparison instead of find_peaks' argument handling.
     """
-    if level.size < 3 or np.any(level[1:] == level[:-1]):
+    if level.size < 3 or (level[1:] == level[:-1]).any():
         idx, props = signal.find_peaks(level, prominence=prominence)
         return idx, props['prominences']
     inner = level[1:-1]
