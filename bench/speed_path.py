@@ -7,7 +7,9 @@ critical speeds) into memory, then prints the CPU time (process_time,
 best of ``--repeat``) per sample of
 
 * the main-process chain of a replay: IngestPump -> InputGate ->
-  AlarmReplay.on_speed / on_time (clock ticks) -> Comparator.on_speed;
+  AlarmReplay.on_speeds (runs of samples between clock ticks) ->
+  Comparator.on_speed_run, and as a baseline in the same run the samples
+  one by one (AlarmReplay.on_speed / on_time -> Comparator.on_speed);
 * Comparator.on_speed alone;
 * CriticalSpeedMonitor.update with its quiet steps, and as a baseline in the
   same run with every sample taking the full step (every band near the
@@ -85,12 +87,13 @@ def main():
     codec, _ = rig_codec(settings, rig)
     prediction = prediction_for(rig, settings.n_modes)
 
-    def chain():
+    def chain(runs=True):
         alarms = AlarmReplay(prediction, settings)
         gate = InputGate(settings.comparator.stamps, settings.comparator.reference_shaft,
                          alarms.max_rpm)
         pump = recording_pump(lambda: _Listed(items), codec, gate, alarms.on_speed,
-                              alarms.on_vibration, alarms.on_time)
+                              alarms.on_vibration, alarms.on_time,
+                              alarms.on_speeds if runs else None)
         while pump.step(timeout=0.0):
             pass
 
@@ -110,12 +113,13 @@ def main():
 
     n = len(samples)
     us = {label: best_cpu_s(run, args.repeat) / n * 1e6 for label, run in (
-        ('chain', chain), ('comparator', comparator), ('quiet', lambda: critical(True)),
+        ('chain', chain), ('one by one', lambda: chain(False)), ('comparator', comparator), ('quiet', lambda: critical(True)),
         ('full', lambda: critical(False)))}
     print(f'{n} speed samples of {args.bag}, {len(prediction.critical_speeds)} critical speeds; '
           f'CPU per sample, best of {args.repeat}:')
     print(f'  replay alarm side (pump, gate, AlarmReplay, Comparator) {us["chain"]:6.2f} us '
-          '(target <= 10 us)')
+          f'(target <= 9 us); samples one by one {us["one by one"]:6.2f} us (same run): '
+          f'{us["one by one"] / us["chain"]:.1f}x')
     print(f'  Comparator.on_speed                                      {us["comparator"]:6.2f} us')
     print(f'  CriticalSpeedMonitor.update, quiet steps {us["quiet"]:6.2f} us; every step full '
           f'{us["full"]:6.2f} us (same run): {us["full"] / us["quiet"]:.1f}x')

@@ -196,9 +196,8 @@ def test_the_pump_hands_on_runs_and_the_comparator_takes_most_of_them_whole(monk
     on_speed_run = Comparator.on_speed_run
 
     def counted(self, samples):
-        ok = on_speed_run(self, samples)
-        taken.append(len(samples) if ok else 0)
-        return ok
+        taken.append(on_speed_run(self, samples))
+        return taken[-1]
     monkeypatch.setattr(Comparator, 'on_speed_run', counted)
     for batched in (False, True):
         alarms, gate = replay_side(criticals, CriticalSpeedConfig())
@@ -216,7 +215,7 @@ def test_the_pump_hands_on_runs_and_the_comparator_takes_most_of_them_whole(monk
 
 
 def test_a_run_with_a_band_edge_inside_is_not_taken_whole():
-    """Comparator.on_speed_run refuses a run crossing a margin edge, changing nothing."""
+    """Comparator.on_speed_run takes a run up to a margin edge, changing nothing more."""
     comp = Comparator(replace(ComparatorConfig(), critical=CriticalSpeedConfig()))
     comp.on_prediction(prediction([critical(rpm=1000.0, margin=10.0)]))
 
@@ -225,10 +224,12 @@ def test_a_run_with_a_band_edge_inside_is_not_taken_whole():
     for i in range(5):
         comp.on_speed(sample(i, 700.0 + i))
     before = (comp.critical.status(), comp.health.speed['samples'], comp._speed.size)
-    assert not comp.on_speed_run([sample(5, 705.0), sample(6, 1000.0 / 1.1 + 1.0)])
+    assert comp.on_speed_run([sample(5, 1000.0 / 1.1 + 1.0), sample(6, 705.0)]) == 0
     assert (comp.critical.status(), comp.health.speed['samples'], comp._speed.size) == before
-    assert comp.on_speed_run([sample(5, 705.0), sample(6, 706.0)])
-    assert comp.health.speed['samples'] == 7 and comp._speed.size == 7
+    assert comp.on_speed_run([sample(5, 705.0), sample(6, 1000.0 / 1.1 + 1.0)]) == 1
+    assert comp.health.speed['samples'] == 6 and comp._speed.size == 6
+    assert comp.on_speed_run([sample(6, 706.0), sample(7, 707.0)]) == 2
+    assert comp.health.speed['samples'] == 8 and comp._speed.size == 8
 
 
 def test_an_implausible_speed_then_a_far_stamp_on_the_same_topic_are_both_counted():

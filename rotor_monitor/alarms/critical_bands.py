@@ -122,9 +122,9 @@ class QuietBounds:
 
 def quiet_pending(edges: list[float], bounds: QuietBounds, limits: QuietLimits, last_ns: int,
                   last_rpm: float, pending_ns: int, stamps_ns: Sequence[int],
-                  rpm: Sequence[float], steady: Sequence[bool]) -> int | None:
+                  rpm: Sequence[float], steady: Sequence[bool]) -> tuple[int, int]:
     """
-    Return the quasi-steady time (ns) pending after quiet steps to each speed; None if one is not.
+    Return (how many of the first steps are quiet, the quasi-steady time (ns) pending after them).
 
     From the last speed (``last_ns``, ``last_rpm``) with ``pending_ns``
     pending, through ``stamps_ns`` (n,) increasing, ``rpm`` (n,) and
@@ -139,20 +139,19 @@ def quiet_pending(edges: list[float], bounds: QuietBounds, limits: QuietLimits, 
     most_steady_ns, first_entry_ns = limits.most_steady_ns, limits.first_entry_ns
     first_outside_ns = limits.first_outside_ns
     max_acceleration = bounds.max_acceleration_rpm_s
-    for stamp_ns, value, is_steady in zip(stamps_ns, rpm, steady):
+    for i, (stamp_ns, value, is_steady) in enumerate(zip(stamps_ns, rpm, steady)):
         if stamp_ns <= last_ns or \
                 abs(value - last_rpm) / ((stamp_ns - last_ns) / NS) > max_acceleration:
-            return None
+            return i, pending_ns
         low, high = (last_rpm, value) if last_rpm <= value else (value, last_rpm)
         if not (low > 0.0 and high < math.inf) or \
                 left(edges, low * (1.0 - EDGE_SLACK)) != right(edges, high * (1.0 + EDGE_SLACK)):
-            return None
-        if is_steady:
-            pending_ns += stamp_ns - last_ns
-        if most_steady_ns is not None and (most_steady_ns + pending_ns >= bounds.dwell_ns or
+            return i, pending_ns
+        pending = pending_ns + stamp_ns - last_ns if is_steady else pending_ns
+        if most_steady_ns is not None and (most_steady_ns + pending >= bounds.dwell_ns or
                                            stamp_ns - first_entry_ns >= bounds.max_inside_ns):
-            return None
+            return i, pending_ns
         if first_outside_ns is not None and not stamp_ns - first_outside_ns < bounds.off_delay_ns:
-            return None
-        last_ns, last_rpm = stamp_ns, value
-    return pending_ns
+            return i, pending_ns
+        last_ns, last_rpm, pending_ns = stamp_ns, value, pending
+    return len(stamps_ns), pending_ns

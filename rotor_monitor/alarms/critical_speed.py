@@ -217,46 +217,47 @@ class CriticalSpeedMonitor:
             events.append(self._level_event(stamp_ns))
         return events
 
-    def quiet_run(self, stamps_ns: list[int], rpm: list[float]) -> bool:
+    def quiet_run(self, stamps_ns: list[int], rpm: list[float]) -> int:
         """
-        Take a run of speeds as :meth:`update` would if every step were quiet.
+        Take the first speeds of a run that :meth:`update` takes as quiet steps; return how many.
 
-        ``stamps_ns`` (n,) increasing, ``rpm`` (n,). True: done, each one a
-        quiet step (no event, no level change, none implausible). False:
-        nothing done, feed them to :meth:`update` one by one.
+        ``stamps_ns`` (n,) increasing, ``rpm`` (n,). Those taken gave no
+        event, no level change, none implausible, as update for each; feed
+        the next one to update.
         """
         if self._stale or not self._settled:
-            return False
+            return 0
         state = self.rate.state()
         rates = self.rate.extend(stamps_ns, rpm)
         if rates is None:
-            return False
+            return 0
         steady_rate = self.config.steady_rate_rpm_s
-        if not self._quiet_steps(stamps_ns, rpm, [not abs(r) >= steady_rate for r in rates]):
+        quiet = self._quiet_steps(stamps_ns, rpm, [not abs(r) >= steady_rate for r in rates])
+        if quiet < len(stamps_ns):  # the rate of those taken only
             self.rate.restore(state)
-            return False
-        self._last_ns, self._last_rpm = stamps_ns[-1], rpm[-1]
-        return True
+            if quiet:
+                self.rate.extend(stamps_ns[:quiet], rpm[:quiet])
+        if quiet:
+            self._last_ns, self._last_rpm = stamps_ns[quiet - 1], rpm[quiet - 1]
+        return quiet
 
     def _quiet_steps(self, stamps_ns: Sequence[int], rpm: Sequence[float],
-                     steady: Sequence[bool]) -> bool:
+                     steady: Sequence[bool]) -> int:
         """
-        Take steps that change no band's state (:func:`quiet_pending`); False: none taken.
+        Take the first steps that change no band's state (:func:`quiet_pending`); return how many.
 
         The common step at 100 Hz. Their quasi-steady time is kept in
         ``_pending_steady_ns`` for every stay inside until the next full step.
         """
         if self._edges is None or self._last_ns is None:
-            return False
+            return 0
         limits = self._limits
         if limits is None:
             limits = self._limits = QuietLimits.of(self._stays.values())
-        pending = quiet_pending(self._edges, self._bounds, limits, self._last_ns, self._last_rpm,
-                                self._pending_steady_ns, stamps_ns, rpm, steady)
-        if pending is None:
-            return False
-        self._pending_steady_ns = pending
-        return True
+        quiet, self._pending_steady_ns = quiet_pending(
+            self._edges, self._bounds, limits, self._last_ns, self._last_rpm,
+            self._pending_steady_ns, stamps_ns, rpm, steady)
+        return quiet
 
     def _add_pending_steady(self) -> None:
         """Add the quiet steps' quasi-steady time to each stay inside (before a stay is read)."""

@@ -217,31 +217,31 @@ class SensorHealthMonitor:
         self._record(speed, stamp_ns, data=True)
         return ''
 
-    def speeds_fresh(self, stamps_ns: list[int], speeds: list[float],
-                     channels: tuple[str, ...]) -> bool:
+    def fresh_speeds(self, stamps_ns: list[int], speeds: list[float],
+                     channels: tuple[str, ...]) -> int:
         """
-        Whether :meth:`check_speed` would take a run of speed samples as fresh good data.
+        Return how many of the first samples of a run :meth:`check_speed` takes as fresh data.
 
         ``stamps_ns`` (n,) and the reference shaft's ``speeds`` (n,) rad/s.
-        True when each is finite, later than the last, from a fresh speed
-        source, and the kept :meth:`levels` of ``channels`` still hold at the
-        last stamp (no level changes inside the run); then :meth:`take_speeds`
-        does what check_speed would. Changes nothing.
+        Those finite, later than the last, from a fresh speed source, while
+        the kept :meth:`levels` of ``channels`` hold (no level changes);
+        :meth:`take_speeds` of them does what check_speed would. Changes nothing.
         """
         kept, now, last_ns = self._kept, self._now_ns, self._speed.last_ns
         if kept is None or kept.channels != channels or last_ns is None or now is None:
-            return False
-        stale_ns = self._stale_ns
-        for stamp_ns, speed in zip(stamps_ns, speeds):
+            return 0
+        stale_ns, until_ns = self._stale_ns, kept.until_ns
+        for i, (stamp_ns, speed) in enumerate(zip(stamps_ns, speeds)):
             if stamp_ns > now:
                 now = stamp_ns
-            if not math.isfinite(speed) or stamp_ns <= last_ns or now - last_ns > stale_ns:
-                return False
+            if not math.isfinite(speed) or stamp_ns <= last_ns or now - last_ns > stale_ns or \
+                    now > until_ns:
+                return i
             last_ns = stamp_ns
-        return now <= kept.until_ns
+        return len(stamps_ns)
 
     def take_speeds(self, stamps_ns: list[int]) -> None:
-        """Count a run of speed samples :meth:`speeds_fresh` passed, as check_speed would."""
+        """Count the speed samples :meth:`fresh_speeds` counted, as check_speed would."""
         self.speed['samples'] += len(stamps_ns)
         self._advance(stamps_ns[-1])  # increasing stamps: the last is the latest
         self._speed.last_ns = stamps_ns[-1]

@@ -199,39 +199,40 @@ class Comparator:
             out.events.extend(e for e in events if e.kind != 'level')
         return self._finish(out, speed_only=True)
 
-    def on_speed_run(self, samples: Sequence[SpeedSample]) -> bool:
+    def on_speed_run(self, samples: Sequence[SpeedSample]) -> int:
         """
-        Feed a run of SpeedSamples at once if :meth:`on_speed` would give no output for any.
+        Feed the first SpeedSamples of a run for which :meth:`on_speed` gives no output.
 
-        True: done, as on_speed one by one (no event, no rejection, no
-        level change). False: nothing done; feed them to on_speed. The
-        common run between two clock ticks: in-order, finite, plausible
-        speeds from a fresh tach that cross no critical-speed band edge.
+        Returns how many were taken, as on_speed one by one would (no
+        event, no rejection, no level change); feed the next one to
+        on_speed. The common run between two clock ticks: in-order, finite,
+        plausible speeds from a fresh tach that cross no band edge.
         """
         ref = self.config.reference_shaft
         names = samples[0].names
-        if ref and ref not in names or not names or \
-                any(s.names is not names and s.names != names for s in samples):
-            return False
+        if ref and ref not in names or not names or self._last_critical != self.critical.level:
+            return 0
+        n = next((i for i, s in enumerate(samples) if s.names is not names and s.names != names),
+                 len(samples))
         index = names.index(ref) if ref else 0
-        stamps = [s.stamp_ns for s in samples]
-        omegas = [float(s.velocity_rad_s[index]) for s in samples]
+        stamps = [s.stamp_ns for s in samples[:n]]
+        omegas = [float(s.velocity_rad_s[index]) for s in samples[:n]]
         health = self.health
-        if self._last_critical != self.critical.level or not self.stamps.accepts(stamps) or \
-                not health.speeds_fresh(stamps, omegas, self.channels) or \
-                self._last_health is not health.levels(self.channels):
-            return False
-        rpms = [omega * RPM_PER_RAD_S for omega in omegas]
-        if not self.critical.quiet_run(stamps, rpms):
-            return False
-        self.stamps.take(stamps)
-        health.take_speeds(stamps)
+        if self._last_health is not health.levels(self.channels):
+            return 0
+        n = min(self.stamps.accepted(stamps), health.fresh_speeds(stamps, omegas, self.channels))
+        rpms = [omega * RPM_PER_RAD_S for omega in omegas[:n]]
+        n = self.critical.quiet_run(stamps[:n], rpms) if n else 0
+        if not n:
+            return 0
+        self.stamps.take(stamps[:n])
+        health.take_speeds(stamps[:n])
         append = self._speed.append
-        for sample, stamp_ns, omega in zip(samples, stamps, omegas):
+        for sample, stamp_ns, omega in zip(samples[:n], stamps, omegas):
             position = sample.position_rad
             append(stamp_ns, omega, None if position is None else float(position[index]))
-        self.speed_rpm = rpms[-1]
-        return True
+        self.speed_rpm = rpms[n - 1]
+        return n
 
     def on_vibration(self, block: VibrationBlock) -> ComparatorOutput:
         """Feed one VibrationBlock; return events, spectra, overall levels, orders, peaks."""

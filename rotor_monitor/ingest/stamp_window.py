@@ -113,13 +113,13 @@ class StampWindow:
         counts[kind] += 1
         return kind
 
-    def accepts(self, stamps_ns: list[int], clocks_ns: list[int] | None = None) -> bool:
+    def accepted(self, stamps_ns: list[int], clocks_ns: list[int] | None = None) -> int:
         """
-        Whether :meth:`check` would accept every stamp of a run (changes nothing).
+        Return how many of the first stamps of a run :meth:`check` would accept (changes nothing).
 
         ``stamps_ns`` (n,) int; ``clocks_ns`` (n,) the clock given to
-        :meth:`tick` before each check (all > 0), None: the clock stays.
-        True: :meth:`take` does what the ticks and checks would.
+        :meth:`tick` before each check (> 0), None: the clock stays.
+        :meth:`take` of those does what the ticks and checks would.
         """
         clock, last, window_ns = self.clock_ns, self.last_ns, self._window_ns
         offset = self.offset_ns
@@ -127,16 +127,16 @@ class StampWindow:
             if clocks_ns is not None:
                 clock = clocks_ns[i]
                 if clock <= 0:
-                    return False
+                    return i
             reference = last if clock is None else clock + offset
             if reference is not None and not -window_ns <= stamp_ns - reference <= window_ns:
-                return False
+                return i
             if last is None or stamp_ns > last:
                 last = stamp_ns
-        return True
+        return len(stamps_ns)
 
     def take(self, stamps_ns: list[int], clocks_ns: list[int] | None = None) -> None:
-        """Tick and check a run :meth:`accepts` passed, as :meth:`tick` and :meth:`check` would."""
+        """Tick and check stamps :meth:`accepted` counted, as :meth:`tick` and :meth:`check` would."""
         if clocks_ns is not None:
             self.clock_ns = int(clocks_ns[-1])
         self._candidate_ns, self._run = None, 0

@@ -223,22 +223,30 @@ class AlarmReplay:
         """
         Feed SpeedSamples with their recording times, as on_time and on_speed for each would.
 
-        The samples between two clock ticks go to the comparator as one run
-        where it can take them so (:meth:`Comparator.on_speed_run`).
+        The samples between two clock ticks go to the comparator as runs
+        (:meth:`Comparator.on_speed_run`) as far as it takes them so, the
+        sample after a run one by one; once it takes none, the rest one by one.
         """
         n, i = len(samples), 0
         while i < n:
             self.on_time(times_ns[i])
             next_tick_ns = self.next_tick_ns
-            j = i + 1
-            while j < n and next_tick_ns is not None and times_ns[j] < next_tick_ns:
-                j += 1
-            if j - i > 1 and self.comparator.on_speed_run(samples[i:j]):
-                self._took(samples[i:j])
-            else:
-                for k in range(i, j):  # their times are before the next tick: no on_time
-                    self.on_speed(samples[k])
-            i = j
+            end = i + 1
+            while end < n and next_tick_ns is not None and times_ns[end] < next_tick_ns:
+                end += 1
+            # Their times are before the next tick: no on_time until ``end``.
+            while i < end:
+                taken = self.comparator.on_speed_run(samples[i:end]) if end - i > 1 else 0
+                if taken:
+                    self._took(samples[i:i + taken])
+                    i += taken
+                    if i < end:
+                        self.on_speed(samples[i])
+                        i += 1
+                else:
+                    for sample in samples[i:end]:
+                        self.on_speed(sample)
+                    i = end
 
     def _took(self, samples: list[SpeedSample]) -> None:
         """Add a run the comparator took to the coverage and .rrd, as on_speed for each would."""

@@ -99,7 +99,8 @@ class InputGate:
         reference_shaft, max_rpm = self.reference_shaft, self.max_rpm
         stamps = [sample.stamp_ns for sample in samples]
         if any(abs(reference_rpm(sample, reference_shaft)) > max_rpm for sample in samples) or \
-                not self.recording.accepts(times_ns) or not self.stamps.accepts(stamps, times_ns):
+                self.recording.accepted(times_ns) < len(times_ns) or \
+                self.stamps.accepted(stamps, times_ns) < len(stamps):
             return False
         self.recording.take(times_ns)
         self.stamps.take(stamps, times_ns)
