@@ -113,8 +113,8 @@ def main():
 
     n = len(samples)
     us = {label: best_cpu_s(run, args.repeat) / n * 1e6 for label, run in (
-        ('chain', chain), ('one by one', lambda: chain(False)), ('comparator', comparator), ('quiet', lambda: critical(True)),
-        ('full', lambda: critical(False)))}
+        ('chain', chain), ('one by one', lambda: chain(False)), ('comparator', comparator),
+        ('quiet', lambda: critical(True)), ('full', lambda: critical(False)))}
     print(f'{n} speed samples of {args.bag}, {len(prediction.critical_speeds)} critical speeds; '
           f'CPU per sample, best of {args.repeat}:')
     print(f'  replay alarm side (pump, gate, AlarmReplay, Comparator) {us["chain"]:6.2f} us '

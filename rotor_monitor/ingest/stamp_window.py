@@ -136,7 +136,7 @@ class StampWindow:
         return len(stamps_ns)
 
     def take(self, stamps_ns: list[int], clocks_ns: list[int] | None = None) -> None:
-        """Tick and check stamps :meth:`accepted` counted, as :meth:`tick` and :meth:`check` would."""
+        """Tick and check the stamps :meth:`accepted` counted, as tick and check would."""
         if clocks_ns is not None:
             self.clock_ns = int(clocks_ns[-1])
         self._candidate_ns, self._run = None, 0
