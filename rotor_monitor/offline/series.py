@@ -170,9 +170,11 @@ class Cascade:
         i = int(np.searchsorted(self.edges_rpm, rpm, side='right')) - 1
         if not 0 <= i < self.edges_rpm.size - 1 or not np.size(freqs_hz):
             return
-        j = np.searchsorted(self.peak_edges_hz, freqs_hz, side='right') - 1
-        j = j[(j >= 0) & (j < self.peak_edges_hz.size - 1)]
-        np.add.at(self.peaks[i], j, 1)
+        row, top = self.peaks[i], self.peak_edges_hz.size - 1
+        # A few peaks a spectrum: counted one by one (np.add.at costs more than the loop).
+        for j in (np.searchsorted(self.peak_edges_hz, freqs_hz, side='right') - 1).tolist():
+            if 0 <= j < top:
+                row[j] += 1
 
 
 @dataclass
