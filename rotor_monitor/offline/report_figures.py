@@ -6,7 +6,7 @@ backend switch: the library works in any process and leaves the user's
 backend alone) in the fixed layout of
 :mod:`~rotor_monitor.offline.report_layout`, or returns None when the run has
 no data for it; :func:`png_base64` turns a figure into the base64 PNG the HTML
-page embeds.
+page embeds (:func:`rgb_png`: the canvas' pixels, rows unfiltered).
 
 * speed against run time with the operating range and only the critical
   speeds the run approached (API 684 margin shaded for those that matter to

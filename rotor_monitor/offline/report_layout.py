@@ -1,8 +1,10 @@
 """
 The report figures' fixed layout and line decimation: drawn once, at the pixels shown.
 
-A report figure (:func:`report_figure`) has its own Agg canvas at ``DPI`` and
-is laid out by the function that draws it: margins in inches
+A report figure (:func:`report_figure`) has its own Agg canvas at ``DPI``
+(:class:`~rotor_monitor.offline.report_canvas.ReportCanvas`: each distinct
+text measured and rasterised once per process) and is laid out by the
+function that draws it: margins in inches
 (:func:`inch_margins`), widened to the text that varies with the data (tick
 labels, legends: :func:`text_width_in`, :func:`legend_width_in`). No layout
 engine and no tight bounding box: each costs one more full draw of the figure,
@@ -34,7 +36,7 @@ MIN_CELLS = 0.25
 
 
 def report_figure(width_in: float, height_in: float) -> Figure:
-    """Return a figure of ``width_in`` x ``height_in`` inches at DPI with its own Agg canvas."""
+    """Return a figure of ``width_in`` x ``height_in`` inches at DPI with its own ReportCanvas."""
     fig = Figure(figsize=(width_in, height_in), dpi=DPI)
     ReportCanvas(fig)
     return fig

@@ -8,7 +8,8 @@ or returns None when the run has no data for it. The speed axis is
 the run's (:func:`data_rpm`); every image has a colour bar with its unit; an
 empty speed bin the run passed through takes the nearest spectrum (a spectrum
 spans several bins at a fast ramp), a speed the run never had is masked grey
-(:func:`fill_gaps`).
+(:func:`fill_gaps`); the cells are drawn as an image of the axes' pixels
+(:func:`cell_image`).
 """
 import math
 from typing import TYPE_CHECKING
@@ -105,10 +106,10 @@ def cell_image(ax: Axes, x: np.ndarray, y: np.ndarray, values: np.ma.MaskedArray
     What ``ax.pcolormesh(x, y, values, shading='nearest')`` draws (each cell
     to the midpoints between its neighbours, the outer ones half a step
     beyond their centre; the limits of ``ax`` set to those edges), as an image
-    of the axes' pixels: each pixel takes its nearest cell. A mesh of the
-    report's 30,000-70,000 cells per panel costs several times as much to
-    draw. ``x`` and ``y`` ascending; the steps may vary (the order map's
-    speed bins grow with speed).
+    of the axes' pixels: each pixel takes its nearest cell. A quad mesh of a
+    report panel's 27,000-69,000 cells cost more to build and to draw than
+    the panel's ~150,000 pixels. ``x`` and ``y`` ascending; the steps may vary
+    (the order map's speed bins grow with speed).
     """
     x_edges, y_edges = _cell_edges(np.asarray(x, float)), _cell_edges(np.asarray(y, float))
     # the outer cells repeated on the outer edges: their pixels out to the edge are theirs
