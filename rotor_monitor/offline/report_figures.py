@@ -206,13 +206,16 @@ def speed_alarm_figure(result: 'ReplayResult') -> Figure:
     end = result.duration_s
     for row, source in enumerate(sources):
         level_events = [e for e in result.events if e.source == source and e.kind == 'level']
+        spans = []
         for k, e in enumerate(level_events):
             # initial states carry the stamp they were created with (before the data)
             start = max(0.0, run_seconds(result, e.stamp_ns))
             stop = max(0.0, run_seconds(result, level_events[k + 1].stamp_ns)) \
                 if k + 1 < len(level_events) else end
-            ax2.broken_barh([(start, max(stop - start, end * 1e-3))], (row - 0.4, 0.8),
-                            color=LEVEL_COLOURS[e.level])
+            spans.append((start, max(stop - start, end * 1e-3)))
+        if spans:  # one artist per row: a long run changes level hundreds of times
+            ax2.broken_barh(spans, (row - 0.4, 0.8),
+                            color=[LEVEL_COLOURS[e.level] for e in level_events])
         marks = [run_seconds(result, e.stamp_ns) for e in result.events
                  if e.source == source and e.kind != 'level']
         ax2.plot(marks, [row] * len(marks), 'kv', ms=4)
