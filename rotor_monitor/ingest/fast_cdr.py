@@ -150,6 +150,9 @@ class _Layout(NamedTuple):
     lengths: tuple[int, int, int]
     position: int  # offset of the first position value
     velocity: int  # offset of the first velocity value
+    # The position and velocity values as one float64 run: (offset, count, velocity slice,
+    # position slice or None), None when speed_sample must check the counts (it refuses them).
+    values: tuple[int, int, slice, slice | None] | None
 
 
 _NAMES = _HEADER + 8  # offset of header.frame_id: frame_id and name follow the stamp
@@ -177,6 +180,11 @@ class _JointStates:
             layout = self._layout = self._parse(raw)
             if layout is None:
                 return None
+        if layout.values is not None:  # counts that speed_sample accepts: one copy of both
+            first, count, velocity, position = layout.values
+            values = np.frombuffer(raw, _F8, count, first).copy()
+            return SpeedSample(_stamp_ns(raw), layout.names, values[velocity],
+                               None if position is None else values[position])
         n_position, n_velocity, _ = layout.lengths
         return speed_sample(_stamp_ns(raw), layout.names,
                             np.frombuffer(raw, _F8, n_velocity, layout.velocity),
@@ -198,8 +206,17 @@ class _JointStates:
             return None
         gaps = [starts[0] - names_end, starts[2] - starts[0] - 4, starts[4] - starts[2] - 4]
         counts = struct.Struct('<' + ''.join(f'{gap}xI' for gap in gaps))
+        lengths = counts.unpack_from(raw, names_end)
+        n_position, n_velocity, _ = lengths
+        values = None
+        if names and n_velocity == len(names) and n_position in (0, len(names)):
+            # Both sequences start 8-aligned from the header's end: whole float64s apart.
+            first = starts[1] if n_position else starts[3]
+            skip = (starts[3] - first) // 8
+            values = (first, skip + n_velocity, slice(skip, skip + n_velocity),
+                      slice(0, n_position) if n_position else None)
         return _Layout(len(raw), names_end, raw[_NAMES:names_end], tuple(names), counts,
-                       counts.unpack_from(raw, names_end), starts[1], starts[3])
+                       lengths, starts[1], starts[3], values)
 
 
 def _typed(raw: bytes, topic: str = TOPIC_VIBRATION) -> VibrationBlock | None:

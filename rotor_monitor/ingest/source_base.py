@@ -145,16 +145,21 @@ class ReplaySource(Source):
         """Return the next recorded item when its time is due (None if not yet)."""
         if self.finished:
             return None
-        if self._pending is None:
+        pending = self._pending
+        if pending is None:
             try:
-                self._pending = next(self._items)
+                pending = next(self._items)
             except StopIteration:
                 self.finished = True
                 return None
             except SourceError:
                 self.finished = True
                 raise
-        time_ns, item = self._pending
+            if self._pacer.rate == 0.0:  # as fast as it reads: nothing to hold back
+                self.time_ns = pending[0]
+                return pending[1]
+            self._pending = pending
+        time_ns, item = pending
         if not self._pacer.wait(time_ns, timeout):
             return None
         self._pending = None

@@ -144,6 +144,18 @@ class OrderReplay:
             if len(rows.stamps_ns) >= SPEED_BATCH:
                 self._flush_speed()
 
+    def on_speeds(self, times_ns: list[int], samples: list[SpeedSample]) -> None:
+        """Feed SpeedSamples (their recording times unused: no clock here), as on_speed each."""
+        record, rows = self.tracker.record_speed, self._rows
+        for sample in samples:
+            omega = record(sample)
+            if math.isfinite(omega):
+                rows.stamps_ns.append(sample.stamp_ns)
+                rows.rpm.append(omega * RPM_PER_RAD_S)
+                if len(rows.stamps_ns) >= SPEED_BATCH:
+                    self._flush_speed()
+                    rows = self._rows
+
     def _flush_speed(self) -> None:
         """
         Add the buffered reference speeds to the time at speed, speed range and history.
@@ -211,7 +223,7 @@ def track_orders(bag: str, codec: RigCodec, settings: ReplaySettings,
     gate = InputGate(settings.comparator.stamps, settings.comparator.reference_shaft,
                      orders.max_rpm)
     pump = recording_pump(RecordingOpener(bag, settings), codec, gate, orders.on_speed,
-                          orders.on_vibration)
+                          orders.on_vibration, on_speeds=orders.on_speeds)
     while pump.step(timeout=0.0, batch=1024):
         pass
     return orders.part()
