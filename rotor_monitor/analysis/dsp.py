@@ -238,12 +238,15 @@ def pick_peaks(freqs_hz: np.ndarray, spectrum: np.ndarray, count: int = 8,
     level *= 10.0
     idx, prominence = _prominent_peaks(level, prominence_db)
     # A peak lies between its two neighbours, so within [inside, beyond): lo <= f <= hi.
-    idx = idx[np.argsort(prominence)[::-1][:count]]
-    left, mid, right = level[idx - 1], level[idx], level[idx + 1]
-    denom = left - 2 * mid + right
-    shift = np.where(denom < 0, 0.5 * (left - right) / np.where(denom < 0, denom, -1.0), 0.0)
-    df = freqs_hz[1] - freqs_hz[0]
-    return freqs_hz[first:last][idx] + shift * df, spectrum[first:last][idx]
+    top = idx[np.argsort(prominence)[::-1][:count]].tolist()
+    freqs, df = freqs_hz[first:last], float(freqs_hz[1] - freqs_hz[0])
+    found = []
+    for i in top:  # a few peaks: Python floats cost less than a dozen numpy calls
+        left, mid, right = level[i - 1:i + 2].tolist()
+        denom = left - 2 * mid + right
+        shift = 0.5 * (left - right) / denom if denom < 0 else 0.0
+        found.append(float(freqs[i]) + shift * df)
+    return np.array(found, dtype=np.float64), spectrum[first:last][top]
 
 
 def _prominent_peaks(level: np.ndarray, prominence: float) -> tuple[np.ndarray, np.ndarray]:

@@ -9,6 +9,7 @@ speeds as slopes (exact for a linear ramp). The order tracker
 (:mod:`rotor_monitor.analysis.order_tracking`) and the comparator resample
 vibration on this angle.
 """
+import bisect
 import math
 
 import numpy as np
@@ -202,12 +203,42 @@ class ShaftAngle:
     def omega_at(self, times_ns: np.ndarray) -> np.ndarray:
         """Return the shaft speed (rad/s) at ``times_ns``, linear between samples."""
         t, w = self.t[:self.size], self.omega[:self.size]
-        if np.ndim(times_ns) == 0:
+        if np.ndim(times_ns) == 0 and self.size:
             # One time (a segment's stamp): np.interp on the samples around it, the same
             # number (np.interp compares in float: slack for the rounding of int64 stamps).
             k = int(np.searchsorted(t, times_ns, side='right'))
-            t, w = t[max(k - 3, 0):k + 3], w[max(k - 3, 0):k + 3]
+            around = slice(max(k - 3, 0), k + 3)
+            return np.asarray(_interp_one(float(times_ns), [float(v) for v in t[around].tolist()],
+                                          w[around].tolist()))
         return np.interp(times_ns, t, w)
+
+
+def _interp_one(x: float, xp: list[float], fp: list[float]) -> float:
+    """
+    Return np.interp(x, xp, fp) of one time ``x`` on a few samples, the same number.
+
+    ``xp`` (n >= 1,) non-decreasing, ``fp`` (n,). numpy's own steps: the
+    interval of the last sample not after ``x`` (equal times in float: the
+    last one), the end values outside, the sample's value on a sample, else
+    the slope from the left end (from the right end if that gives NaN).
+    Python floats: np.interp's argument handling costs more than the numbers.
+    """
+    if x != x:
+        return x
+    if x > xp[-1]:
+        return fp[-1]
+    if x < xp[0]:
+        return fp[0]
+    j = bisect.bisect_right(xp, x) - 1
+    if j == len(xp) - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    value = slope * (x - xp[j]) + fp[j]
+    if value != value:
+        value = slope * (x - xp[j + 1]) + fp[j + 1]
+        if value != value and fp[j] == fp[j + 1]:
+            value = fp[j]
+    return value
 
 
 def _horner(s: np.ndarray, c0: np.ndarray, c1: np.ndarray, c2: np.ndarray,

@@ -300,9 +300,13 @@ class AlarmReplay:
             self._add_channels(tuple(block.channels))
         for frame, overall in zip(out.spectra, out.overall):
             rpm = overall[0].speed_rpm if overall else math.nan
-            row = np.full(len(self.channels), math.nan)
-            row[[self._column[o.sensor] for o in overall]] = [o.velocity_rms_mm_s for o in overall]
-            self.overall.append(frame.stamp_ns, row)
+            levels = [o.velocity_rms_mm_s for o in overall]
+            if out.channels == self.channels:  # the usual block: a level for every column
+                self.overall.append(frame.stamp_ns, levels)
+            else:
+                row = np.full(len(self.channels), math.nan)
+                row[[self._column[o.sensor] for o in overall]] = levels
+                self.overall.append(frame.stamp_ns, row)
             if math.isfinite(rpm):
                 self.cascade.add(frame, rpm, out.channels)
         for peaks in out.peaks:
