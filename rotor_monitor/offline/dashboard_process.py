@@ -28,6 +28,8 @@ from rotor_monitor.views.dashboard_feed import MAX_FREQ_HZ, shown
 
 # Records pickled in one pipe send: one send per record would cost more than the record.
 BATCH_RECORDS = 64
+# The signals that stop a replay (replay.py turns SIGTERM into Ctrl-C).
+_STOP = {signal.SIGINT, signal.SIGTERM}
 
 
 class DashboardView(Protocol):
@@ -47,6 +49,7 @@ def _dashboard_worker(conn, path, prediction, options, parent_pid):
     # Ctrl-C is the parent's to handle (it closes the pipe): no second traceback here.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP)  # held by the parent over the fork
     _end_with_parent(parent_pid)
     try:
         view = _local_view(path, prediction, options)
@@ -54,11 +57,18 @@ def _dashboard_worker(conn, path, prediction, options, parent_pid):
             for record in records:
                 view.log_now(record)
         view.close(timeout_s=60.0)
-        conn.send(('ok', view.dropped))
+        answer = ('ok', view.dropped)
+    except EOFError:  # the parent stopped (interrupted) without closing the .rrd: nobody asks
+        conn.close()
+        return
     except RotorModelError as err:
-        conn.send(('error', str(err)))
+        answer = ('error', str(err))
     except Exception as err:  # noqa: B902 - any failure goes back to the parent as text
-        conn.send(('error', f'{type(err).__name__}: {err}'))
+        answer = ('error', f'{type(err).__name__}: {err}')
+    try:
+        conn.send(answer)
+    except OSError:
+        pass  # the parent is gone
     finally:
         conn.close()
 
@@ -95,11 +105,17 @@ class DashboardProcess:
         self._process = context.Process(
             target=_dashboard_worker, name='replay-dashboard',
             args=(child, path, prediction, options, os.getpid()), daemon=True)
-        self._process.start()
-        child.close()
         self._batch: list[Any] = []
         self._failed = False
         self.dropped = 0
+        # A stop signal during the fork would land in the at-fork handlers (logging's),
+        # where Python ignores the KeyboardInterrupt: held until the fork is done.
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP)
+        try:
+            self._process.start()
+        finally:
+            child.close()
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
     def log_now(self, record: Any) -> None:
         """Queue one record for the child; send the batch when full."""
