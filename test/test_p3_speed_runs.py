@@ -132,7 +132,7 @@ def runs(items):
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(recordings())
 def test_runs_through_gate_and_replay_give_what_one_sample_at_a_time_gives(recording):
-    """InputGate and AlarmReplay fed runs: the events, statuses and counts of one by one."""
+    """Runs through InputGate and AlarmReplay: the events, statuses and counts of one by one."""
     criticals, config, items = recording
     one, one_gate = replay_side(criticals, config)
     speed, vibration, clock, _ = one_gate.callbacks(one.on_speed, one.on_vibration, one.on_time)

@@ -208,15 +208,15 @@ class _JointStates:
         counts = struct.Struct('<' + ''.join(f'{gap}xI' for gap in gaps))
         lengths = counts.unpack_from(raw, names_end)
         n_position, n_velocity, _ = lengths
-        values = None
+        run = None
         if names and n_velocity == len(names) and n_position in (0, len(names)):
             # Both sequences start 8-aligned from the header's end: whole float64s apart.
             first = starts[1] if n_position else starts[3]
             skip = (starts[3] - first) // 8
-            values = (first, skip + n_velocity, slice(skip, skip + n_velocity),
-                      slice(0, n_position) if n_position else None)
+            run = (first, skip + n_velocity, slice(skip, skip + n_velocity),
+                   slice(0, n_position) if n_position else None)
         return _Layout(len(raw), names_end, raw[_NAMES:names_end], tuple(names), counts,
-                       lengths, starts[1], starts[3], values)
+                       lengths, starts[1], starts[3], run)
 
 
 def _typed(raw: bytes, topic: str = TOPIC_VIBRATION) -> VibrationBlock | None:
