@@ -146,8 +146,8 @@ def test_a_failed_report_leaves_the_previous_one_untouched(
     contents = old_report(out)
     real = report.write_report
 
-    def fail_half_way(result, outdir):
-        real(result, outdir)
+    def fail_half_way(result, outdir, parallel=False):
+        real(result, outdir, parallel)
         raise OSError('disk full (simulated) after summary.json')
     monkeypatch.setattr(report, 'write_report', fail_half_way)
     with pytest.raises(OSError):

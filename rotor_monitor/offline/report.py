@@ -18,6 +18,8 @@ parts, one concern per module:
 * :mod:`~rotor_monitor.offline.report_speed_maps` - measured against
   predicted Campbell diagram, cascade and order map of every sensor, each
   image with a colour bar and its unit, cut to the speeds the run covered;
+* :mod:`~rotor_monitor.offline.report_canvas` - the figures' canvas, which
+  lays out and rasterises each plain text once per process;
 * :mod:`~rotor_monitor.offline.report_layout` - the figures' fixed layout
   (each drawn once, at its size) and lines cut to their pixel columns;
 * :mod:`~rotor_monitor.offline.report_processes` - the figures drawn as

@@ -29,8 +29,8 @@ log = logging.getLogger(__name__)
 
 # Relative drawing cost of each figure (CPU measured on the 10-minute bench bag); a key not
 # listed (a Bode plot per order) costs BODE_COST.
-FIGURE_COST = {'speed': 5.5, 'campbell': 4.5, 'cascade': 6.5, 'polar': 3.0, 'order_map': 6.0}
-BODE_COST = 2.3
+FIGURE_COST = {'speed': 2.2, 'campbell': 1.2, 'cascade': 3.4, 'polar': 1.3, 'order_map': 3.4}
+BODE_COST = 1.1
 
 # A figure function: the report's figure of ``key`` (None: no data), final.
 Draw = Callable[['ReplayResult', str], Optional['Figure']]
