@@ -5,7 +5,8 @@ Each cheaper step is checked against the numpy or scipy computation it stands
 for, written out here as the reference, on inputs made to hit its edges: the
 model-drift prefilter (peaks at order lines, zero or negative, modes out of
 band) against the numpy masks and log ratios; pick_peaks with bands at and
-beyond the grid's ends against scipy.signal.find_peaks with the in-band mask;
+beyond the grid's ends, and each row of a batch of spectra searched at once,
+against scipy.signal.find_peaks with the in-band mask;
 one time's shaft speed against np.interp over the whole record (stamps that
 round to the same float, non-finite speeds); the cascade's peak counts
 against np.add.at; the streaming spectra in any block sizes against the
@@ -25,6 +26,7 @@ import rotor_monitor.alarms.model_drift as model_drift
 from rotor_monitor.analysis.dsp import (
     channel_spectra,
     pick_peaks,
+    pick_peaks_each,
     SpectrumConfig,
     StreamingSpectrum,
 )
@@ -131,6 +133,25 @@ def test_peaks_at_the_grid_ends_are_find_peaks_peaks(seed, nperseg, lo_bin, hi_b
     np.testing.assert_array_equal(found, reference[0])
     np.testing.assert_array_equal(values, reference[1])
     assert found.dtype == np.float64 and values.dtype == spectrum.dtype
+
+
+@given(seed=st.integers(0, 2 ** 32 - 1), rows=st.integers(1, 5),
+       plateau_row=st.integers(-1, 4), spike=st.booleans())
+def test_each_row_of_a_batch_is_find_peaks_peaks(seed, rows, plateau_row, spike):
+    rng = np.random.default_rng(seed)
+    freqs = np.fft.rfftfreq(256, 1 / FS)
+    spectra = rng.gamma(2.0, 1.0, (rows, freqs.size))
+    if 0 <= plateau_row < rows:  # one row with plateaus: the search goes row by row
+        spectra[plateau_row] = np.round(spectra[plateau_row])
+    if spike:  # the strongest peak at a row's last in-band bin, next to the next row
+        spectra[:, 39] = 1e6
+    band = (float(freqs[2]), float(freqs[39]))
+    picked = pick_peaks_each(freqs, spectra, 6, 3.0, band)
+    assert len(picked) == rows
+    for row, (found, values) in zip(spectra, picked):
+        reference = _find_peaks_reference(freqs, row, 6, 3.0, band)
+        np.testing.assert_array_equal(found, reference[0])
+        np.testing.assert_array_equal(values, reference[1])
 
 
 @given(gaps=st.lists(st.integers(1, 40_000_000), min_size=1, max_size=30),

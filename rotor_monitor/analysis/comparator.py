@@ -45,7 +45,7 @@ from rotor_monitor.analysis.comparator_output import ComparatorOutput, OrderFram
 from rotor_monitor.analysis.dsp import (
     band_weights,
     order_amplitudes,
-    pick_peaks,
+    pick_peaks_each,
     SpectrumConfig,
     SpectrumFrame,
     StreamingSpectrum,
@@ -108,16 +108,17 @@ def _row_median(values: np.ndarray) -> np.ndarray:
     """
     Return the median of each row of ``values`` (n_rows, n), as np.median(axis=1).
 
-    One np.partition along contiguous rows (the upper middle) and the
-    maximum below it: np.median's overhead, and a two-index partition,
-    cost several times more on a spectrum.
+    ``values`` is scratch, partitioned in place: one np.partition along
+    contiguous rows (the upper middle) and the maximum below it. np.median's
+    overhead, a copy, and a two-index partition cost several times more on a
+    spectrum.
     """
     n = values.shape[1]
     mid = n // 2
-    part = np.partition(values, mid, axis=1)
+    values.partition(mid, axis=1)
     if n % 2:
-        return part[:, mid]
-    return 0.5 * (part[:, mid] + part[:, :mid].max(axis=1))
+        return values[:, mid]
+    return 0.5 * (values[:, mid] + values[:, :mid].max(axis=1))
 
 
 class Comparator:
@@ -262,8 +263,8 @@ class Comparator:
         self.blocks_processed += 1
         self.samples_processed += check.samples.size
         out.spectra = frames
-        for frame in frames:
-            self._analyse(frame, block.sample_rate_hz, out)
+        if frames:
+            self._analyse(frames, block.sample_rate_hz, out)
         return self._finish(out)
 
     def tick(self, now_ns: int) -> ComparatorOutput:
@@ -336,43 +337,76 @@ class Comparator:
             else np.full(amps.shape, math.nan)
         return OrderFrame(frame.stamp_ns, rpm, orders, np.abs(amps), phase)
 
-    def _analyse(self, frame: SpectrumFrame, fs: float, out: ComparatorOutput) -> None:
-        """Overall levels, order tracks, peaks and alarms of one spectrum segment."""
+    def _analyse(self, frames: list[SpectrumFrame], fs: float, out: ComparatorOutput) -> None:
+        """
+        Overall levels, order tracks, peaks and alarms of one block's spectrum segments.
+
+        ``frames`` (one analyser's, one grid) in time order. Their levels go
+        to the level monitors segment by segment; then the peaks of the
+        segments with a speed and a good channel are picked together (one
+        median, one peak search) and go to the drift monitor in time order:
+        the two kinds of monitor share no state.
+        """
         cfg = self.config
         band = (cfg.spectrum.band_hz[0], min(cfg.spectrum.band_hz[1], 0.5 * fs))
-        psd = frame.psd.T  # (n_channels, n_freq), contiguous
-        acc, velocity = np.sqrt(self._band_weights(frame.freqs_hz, band) @ frame.psd)
-        vel_mm_s = velocity * 1e3
-        rpm = self._rpm_at(frame.stamp_ns)
-        amp_1x = phase_1x = (math.nan,) * len(self.channels)
-        if rpm > 0 and cfg.order_tracks:
-            track = self._order_frame(frame, fs, rpm)
-            out.orders.append(track)
-            one = int(np.argmin(np.abs(track.orders - 1.0)))
-            omega = rpm / RPM_PER_RAD_S
-            amp_1x = (track.amplitude[one] / omega * 1e3).tolist()
-            phase_1x = track.phase_deg[one].tolist()
+        weights = self._band_weights(frames[0].freqs_hz, band)
         passing = self.critical.passing
-        good = []
-        overall = []
-        columns = zip(self.channels, vel_mm_s.tolist(), acc.tolist(), amp_1x, phase_1x)
-        for i, (name, vel, a, amp, ph) in enumerate(columns):
-            suspect = frame.stamp_ns <= self._suspect_until.get(name, -1)
-            monitor = self.levels[name]
-            if not suspect:
-                good.append(i)
-                monitor.update(vel, frame.stamp_ns, passing)
-            overall.append(OverallLevel(name, frame.stamp_ns, vel, a, amp, ph, rpm,
-                                        monitor.alarm.level))
-        out.overall.append(overall)
-        if good and rpm > 0 and self._modes is not None:  # set with the prediction
-            part = psd if len(good) == psd.shape[0] else psd[good]
-            norm = _row_median(part[:, 1:])
-            spectrum = (1.0 / np.where(norm > 0, norm, 1.0)) @ part / len(good)
-            peaks, _ = pick_peaks(frame.freqs_hz, spectrum, cfg.peak_count,
-                                  cfg.peak_prominence_db, band)
+        picked: list[tuple[SpectrumFrame, float, list[int]]] = []
+        for frame in frames:
+            acc, velocity = np.sqrt(weights @ frame.psd)
+            vel_mm_s = velocity * 1e3
+            rpm = self._rpm_at(frame.stamp_ns)
+            amp_1x = phase_1x = (math.nan,) * len(self.channels)
+            if rpm > 0 and cfg.order_tracks:
+                track = self._order_frame(frame, fs, rpm)
+                out.orders.append(track)
+                one = int(np.argmin(np.abs(track.orders - 1.0)))
+                omega = rpm / RPM_PER_RAD_S
+                amp_1x = (track.amplitude[one] / omega * 1e3).tolist()
+                phase_1x = track.phase_deg[one].tolist()
+            good = []
+            overall = []
+            columns = zip(self.channels, vel_mm_s.tolist(), acc.tolist(), amp_1x, phase_1x)
+            for i, (name, vel, a, amp, ph) in enumerate(columns):
+                suspect = frame.stamp_ns <= self._suspect_until.get(name, -1)
+                monitor = self.levels[name]
+                if not suspect:
+                    good.append(i)
+                    monitor.update(vel, frame.stamp_ns, passing)
+                overall.append(OverallLevel(name, frame.stamp_ns, vel, a, amp, ph, rpm,
+                                            monitor.alarm.level))
+            out.overall.append(overall)
+            if good and rpm > 0:
+                picked.append((frame, rpm, good))
+        if picked and self._modes is not None:  # set with the prediction
+            self._peaks(picked, band, self._modes, out)
+
+    def _peaks(self, picked: list[tuple[SpectrumFrame, float, list[int]]],
+               band: tuple[float, float], modes: ModeTable, out: ComparatorOutput) -> None:
+        """
+        Pick the peaks of segments [(frame, rpm > 0, good channel indices)]; update the drift.
+
+        The spectrum searched is the mean over the good channels of each
+        channel's PSD over its median (a flat noise floor, whatever the
+        sensor's gain).
+        """
+        cfg = self.config
+        n_channels = len(self.channels)
+        # Scratch rows (segment-major, then channel) for the in-place median; DC left out.
+        norms = _row_median(np.concatenate([frame.psd.T[:, 1:] for frame, _, _ in picked]))
+        freqs_hz = picked[0][0].freqs_hz
+        spectra = np.empty((len(picked), freqs_hz.size))
+        for k, (frame, _, good) in enumerate(picked):
+            norm = norms[k * n_channels:(k + 1) * n_channels]
+            psd = frame.psd.T  # (n_channels, n_freq), contiguous
+            if len(good) < n_channels:
+                psd, norm = psd[good], norm[good]
+            np.matmul(1.0 / np.where(norm > 0, norm, 1.0), psd, out=spectra[k])
+            spectra[k] /= len(good)
+        found = pick_peaks_each(freqs_hz, spectra, cfg.peak_count, cfg.peak_prominence_db, band)
+        for (frame, rpm, _), (peaks, _) in zip(picked, found):
             out.peaks.append(PeakFrame(frame.stamp_ns, rpm, peaks))
-            self.drift.update(frame.stamp_ns, peaks, self._modes.at(rpm),
+            self.drift.update(frame.stamp_ns, peaks, modes.at(rpm),
                               self._orders() * rpm / 60.0, band)
 
     # -- outputs ----------------------------------------------------------

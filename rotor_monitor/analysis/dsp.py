@@ -228,42 +228,73 @@ def pick_peaks(freqs_hz: np.ndarray, spectrum: np.ndarray, count: int = 8,
     peak frequencies refined by parabolic interpolation of the log spectrum
     (accurate to a small fraction of a bin).
     """
+    return pick_peaks_each(freqs_hz, spectrum[None, :], count, prominence_db, band_hz)[0]
+
+
+def pick_peaks_each(freqs_hz: np.ndarray, spectra: np.ndarray, count: int = 8,
+                    prominence_db: float = 6.0,
+                    band_hz: tuple[float, float] = (0.0, math.inf),
+                    ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """
+    Return :func:`pick_peaks` of each row of ``spectra`` (m, n_freq): m (freq_hz, value) pairs.
+
+    The rows are searched in one pass (a spectrum's search costs per call
+    more than per bin): their log levels laid end to end, each followed by
+    a NaN, which is no peak nor higher or lower than a peak's neighbour,
+    and where scipy's search for a peak's bases stops.
+    """
+    if not spectra.shape[0]:
+        return []
     lo, hi = band_hz
     # The band [inside, beyond) only, one bin either side: what lies beyond it is not
     # watched, and the search costs per bin.
     inside = int(freqs_hz.searchsorted(lo, side='left'))
     beyond = int(freqs_hz.searchsorted(hi, side='right'))
-    first, last = max(inside - 1, 0), min(beyond + 1, spectrum.size)
-    level = np.log10(np.maximum(spectrum[first:last], TINY))
+    first = max(inside - 1, 0)
+    last = max(min(beyond + 1, spectra.shape[1]), first)  # a band upside down: nothing
+    rows, width = spectra.shape[0], last - first + 1
+    line = np.empty((rows, width))
+    line[:, -1] = np.nan
+    level = line[:, :-1]
+    np.maximum(spectra[:, first:last], TINY, out=level)
+    np.log10(level, out=level)
     level *= 10.0
-    idx, prominence = _prominent_peaks(level, prominence_db)
-    # A peak lies between its two neighbours, so within [inside, beyond): lo <= f <= hi.
-    top = idx[np.argsort(prominence)[::-1][:count]].tolist()
+    idx, prominence = _prominent_peaks(line.reshape(-1), prominence_db, width)
+    ends = np.searchsorted(idx, np.arange(1, rows + 1) * width).tolist()
     freqs, df = freqs_hz[first:last], float(freqs_hz[1] - freqs_hz[0])
-    found = []
-    for i in top:  # a few peaks: Python floats cost less than a dozen numpy calls
-        left, mid, right = level[i - 1:i + 2].tolist()
-        denom = left - 2 * mid + right
-        shift = 0.5 * (left - right) / denom if denom < 0 else 0.0
-        found.append(float(freqs[i]) + shift * df)
-    return np.array(found, dtype=np.float64), spectrum[first:last][top]
+    picked = []
+    for row, (start, end) in enumerate(zip([0] + ends, ends)):
+        # A peak lies between its two neighbours, so within [inside, beyond): lo <= f <= hi.
+        top = idx[start:end][np.argsort(prominence[start:end])[::-1][:count]] - row * width
+        found = []
+        for i in top.tolist():  # a few peaks: Python floats cost less than numpy calls
+            left, mid, right = level[row, i - 1:i + 2].tolist()
+            denom = left - 2 * mid + right
+            shift = 0.5 * (left - right) / denom if denom < 0 else 0.0
+            found.append(float(freqs[i]) + shift * df)
+        picked.append((np.array(found, dtype=np.float64), spectra[row, first:last][top]))
+    return picked
 
 
-def _prominent_peaks(level: np.ndarray, prominence: float) -> tuple[np.ndarray, np.ndarray]:
+def _prominent_peaks(line: np.ndarray, prominence: float,
+                     width: int) -> tuple[np.ndarray, np.ndarray]:
     """
-    Return (index, prominence) of the peaks of ``level`` (n,) at least ``prominence`` high.
+    Return (index, prominence) of the peaks of ``line`` (m * width,) at least ``prominence`` high.
 
-    As ``scipy.signal.find_peaks(level, prominence=prominence)``: without
-    plateaus (equal neighbours, which find_peaks resolves to their middle)
-    a peak is a sample above both neighbours, found in one vectorised
-    comparison instead of find_peaks' argument handling.
+    ``line`` rows of ``width`` samples, each ending in NaN; per row as
+    ``scipy.signal.find_peaks(row, prominence=prominence)``. Without plateaus
+    (equal neighbours, which find_peaks resolves to their middle) a peak is a
+    sample above both neighbours, found in one vectorised comparison instead
+    of find_peaks' argument handling; with them, row by row.
     """
-    if level.size < 3 or (level[1:] == level[:-1]).any():
-        idx, props = signal.find_peaks(level, prominence=prominence)
-        return idx, props['prominences']
-    inner = level[1:-1]
-    idx = np.flatnonzero((inner > level[:-2]) & (inner > level[2:])) + 1
-    heights = signal.peak_prominences(level, idx)[0]
+    if (line[1:] == line[:-1]).any():
+        found = [signal.find_peaks(line[start:start + width - 1], prominence=prominence)
+                 for start in range(0, line.size, width)]
+        return (np.concatenate([idx + k * width for k, (idx, _) in enumerate(found)]),
+                np.concatenate([props['prominences'] for _, props in found]))
+    inner = line[1:-1]
+    idx = np.flatnonzero((inner > line[:-2]) & (inner > line[2:])) + 1
+    heights = signal.peak_prominences(line, idx)[0]
     keep = heights >= prominence
     return idx[keep], heights[keep]
 
