@@ -284,7 +284,8 @@ class AlarmReplay:
         c = self.coverage
         c.mark(block.stamp_ns)
         c.blocks += 1
-        end_ns = block.stamp_ns + block.duration_ns
+        duration_ns = block.duration_ns
+        end_ns = block.stamp_ns + duration_ns
         if c.vibration_first_ns is None:
             c.vibration_first_ns = block.stamp_ns
         c.vibration_last_ns = end_ns
@@ -293,7 +294,7 @@ class AlarmReplay:
             c.stream_gaps.add(self._next_block_ns, block.stamp_ns)
         self._next_block_ns = end_ns
         for name in block.channels:
-            c.channel_time_ns[name] = c.channel_time_ns.get(name, 0) + block.duration_ns
+            c.channel_time_ns[name] = c.channel_time_ns.get(name, 0) + duration_ns
         out = self._collect(self.comparator.on_vibration(block))
         self.problems.update(block, end_ns)
         if tuple(block.channels) != self.channels:
