@@ -16,7 +16,7 @@ not the replay's columns kept in its columns.
 import math
 
 from helpers import sample_prediction
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 import numpy as np
 import pytest
@@ -158,6 +158,7 @@ def test_each_row_of_a_batch_is_find_peaks_peaks(seed, rows, plateau_row, spike)
        speeds=st.lists(st.floats(-500.0, 1000.0, allow_nan=False) | st.just(math.inf),
                        min_size=31, max_size=31),
        offsets=st.lists(st.integers(-50_000_000, 1_300_000_000), min_size=1, max_size=20))
+@example(gaps=[1, 1, 1, 1], speeds=[0.0] * 4 + [1.0] + [0.0] * 26, offsets=[0])  # 5 in 4 ns
 def test_speed_at_one_time_is_np_interp_over_the_record(gaps, speeds, offsets):
     # Stamps ~1.8e18 ns: a float64 holds them to 256 ns, so close samples compare equal in float.
     record = ShaftAngle(max_gap_s=1.0, capacity=64)

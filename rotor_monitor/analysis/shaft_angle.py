@@ -204,11 +204,15 @@ class ShaftAngle:
         """Return the shaft speed (rad/s) at ``times_ns``, linear between samples."""
         t, w = self.t[:self.size], self.omega[:self.size]
         if np.ndim(times_ns) == 0 and self.size:
-            # One time (a segment's stamp): np.interp on the samples around it, the same
-            # number (np.interp compares in float: slack for the rounding of int64 stamps).
-            k = int(np.searchsorted(t, times_ns, side='right'))
-            around = slice(max(k - 3, 0), k + 3)
-            return np.asarray(_interp_one(float(times_ns), [float(v) for v in t[around].tolist()],
+            # One time (a segment's stamp): np.interp's own steps on the samples around it.
+            # np.interp compares in float, where int64 stamps round to 256 ns: its interval
+            # starts at the last sample not after the time in ns, or a later one equal in float.
+            x = float(times_ns)
+            end = int(np.searchsorted(t, times_ns, side='right'))
+            while end < self.size and float(t[end]) <= x:
+                end += 1
+            around = slice(max(end - 2, 0), end + 1)
+            return np.asarray(_interp_one(x, [float(v) for v in t[around].tolist()],
                                           w[around].tolist()))
         return np.interp(times_ns, t, w)
 
