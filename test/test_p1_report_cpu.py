@@ -11,6 +11,7 @@ The report figures' cheaper drawing draws what matplotlib draws (issue 15, secti
 * PNG: ``rgb_png`` (rows unfiltered) decodes to the canvas' pixels.
 """
 import io
+import warnings
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 from matplotlib.colors import to_rgb
@@ -128,6 +129,24 @@ def test_cell_image_draws_the_cells_of_pcolormesh_nearest():
                     else cmap(values[i, j] / 19.0)[:3]
                 assert seen == pytest.approx(expected, abs=1.5 / 255)
     assert image.get_cmap() is cmap and image.norm.vmin == 0.0 and image.norm.vmax == 19.0
+
+
+def test_cell_image_of_cells_without_data_draws_them_grey_without_a_warning():
+    """Masked cells holding anything (an empty bin's uninitialised memory), a NaN cell: no data."""
+    values = np.ma.masked_array(np.arange(6.0).reshape(2, 3), mask=[[1, 0, 0], [0, 0, 1]])
+    values.data[0, 0], values.data[1, 2], values.data[1, 0] = 1e308, -np.inf, np.nan
+    fig = report_figure(4.0, 3.0)
+    ax = fig.add_axes((0.1, 0.1, 0.8, 0.8))
+    cmap = _image_cmap('magma')
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        cell_image(ax, np.array([1.0, 2.0, 3.0]), np.array([0.0, 1.0]), values, cmap=cmap,
+                   vmin=0.0, vmax=5.0)
+        fig.canvas.draw()
+    grey = to_rgb(NO_DATA_COLOUR)
+    for (i, j), expected in {(0, 0): grey, (1, 2): grey, (1, 0): grey,
+                             (0, 1): cmap(1.0 / 5.0)[:3], (1, 1): cmap(4.0 / 5.0)[:3]}.items():
+        assert _pixel(fig, ax, 1.0 + j, float(i)) == pytest.approx(expected, abs=1.5 / 255)
 
 
 def test_rgb_png_decodes_to_the_canvas_pixels():

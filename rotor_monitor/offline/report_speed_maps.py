@@ -117,7 +117,10 @@ def cell_image(ax: Axes, x: np.ndarray, y: np.ndarray, values: np.ma.MaskedArray
     columns = np.r_[0, np.arange(len(x)), len(x) - 1]
     image = NonUniformImage(ax, interpolation='nearest', cmap=cmap,
                             norm=Normalize(vmin=vmin, vmax=vmax))
-    image.set_data(x_edges, y_edges, np.ma.asarray(values)[np.ix_(rows, columns)])
+    cells = np.ma.masked_invalid(np.ma.asarray(values)[np.ix_(rows, columns)])
+    # masked cells hold what the data had there (-inf dB of an empty bin): the colour map
+    # scales the whole array, so they are set finite (no overflow); they draw as no data
+    image.set_data(x_edges, y_edges, np.ma.array(cells.filled(vmin), mask=cells.mask))
     ax.add_image(image)
     ax.set_xlim(x_edges[0], x_edges[-1])
     ax.set_ylim(y_edges[0], y_edges[-1])
