@@ -31,7 +31,7 @@ from rotor_model.config import load_config  # noqa: E402
 from rotor_model.units import RPM_PER_RAD_S  # noqa: E402
 from rotor_monitor.alarms import CriticalSpeedMonitor  # noqa: E402
 from rotor_monitor.analysis.comparator import Comparator  # noqa: E402
-from rotor_monitor.ingest.source_base import Source  # noqa: E402
+from rotor_monitor.ingest.source_base import MemorySource  # noqa: E402
 from rotor_monitor.ingest.sources import BagSource  # noqa: E402
 from rotor_monitor.offline.alarm_replay import AlarmReplay  # noqa: E402
 from rotor_monitor.offline.gate import InputGate  # noqa: E402
@@ -41,25 +41,6 @@ from rotor_monitor.offline.settings import ReplaySettings  # noqa: E402
 from rotor_monitor.records import SpeedSample  # noqa: E402
 
 CONFIG = os.path.join(ROOT, 'config', 'example_rig.yaml')
-
-
-class _Listed(Source):
-    """A replay Source over (item, recording time ns) pairs in memory."""
-
-    name = 'speed samples in memory'
-    replay = True
-
-    def __init__(self, items):
-        super().__init__()
-        self.items = iter(items)
-
-    def recv(self, timeout=None):
-        item = next(self.items, None)
-        if item is None:
-            self.finished = True
-            return None
-        self.time_ns = item[1]
-        return item[0]
 
 
 def best_cpu_s(run, repeat):
@@ -79,8 +60,8 @@ def main():
     parser.add_argument('--repeat', type=int, default=5)
     args = parser.parse_args()
     source = BagSource(args.bag, rate=0.0)
-    items = [(item, source.time_ns) for item in source if isinstance(item, SpeedSample)]
-    samples = [item for item, _ in items]
+    items = [(source.time_ns, item) for item in source if isinstance(item, SpeedSample)]
+    samples = [item for _, item in items]
     rpms = [float(s.velocity_rad_s[0]) * RPM_PER_RAD_S for s in samples]
     settings = ReplaySettings(progress=False)
     rig = load_config(CONFIG)
@@ -91,7 +72,8 @@ def main():
         alarms = AlarmReplay(prediction, settings)
         gate = InputGate(settings.comparator.stamps, settings.comparator.reference_shaft,
                          alarms.max_rpm)
-        pump = recording_pump(lambda: _Listed(items), codec, gate, alarms.on_speed,
+        pump = recording_pump(lambda: MemorySource(items, 'speed samples in memory'), codec,
+                              gate, alarms.on_speed,
                               alarms.on_vibration, alarms.on_time,
                               alarms.on_speeds if runs else None)
         while pump.step(timeout=0.0):

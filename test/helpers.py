@@ -373,3 +373,23 @@ def bad_data_run(comp):
             yield [comp.tick(speed.stamp_ns)]
             continue
         yield [comp.on_speed(speed), comp.on_vibration(block), comp.tick(speed.stamp_ns)]
+
+
+def find_peaks_reference(freqs, spectrum, count, prominence_db, band):
+    """
+    Return (freqs, values) of pick_peaks as written on scipy.signal.find_peaks, the reference.
+
+    The in-band mask, the prominence ranking and the parabolic refinement of
+    the definition ``rotor_monitor.analysis.dsp.pick_peaks`` keeps.
+    """
+    lo, hi = band
+    first = max(int(freqs.searchsorted(lo, side='left')) - 1, 0)
+    last = min(int(freqs.searchsorted(hi, side='right')) + 1, spectrum.size)
+    level = 10.0 * np.log10(np.maximum(spectrum[first:last], np.finfo(float).tiny))
+    idx, props = signal.find_peaks(level, prominence=prominence_db)
+    inside = (freqs[first:last][idx] >= lo) & (freqs[first:last][idx] <= hi)
+    idx = idx[inside][np.argsort(props['prominences'][inside])[::-1][:count]]
+    left, mid, right = level[idx - 1], level[idx], level[idx + 1]
+    denom = left - 2 * mid + right
+    shift = np.where(denom < 0, 0.5 * (left - right) / np.where(denom < 0, denom, -1.0), 0.0)
+    return freqs[first:last][idx] + shift * (freqs[1] - freqs[0]), spectrum[first:last][idx]

@@ -15,7 +15,7 @@ not the replay's columns kept in its columns.
 """
 import math
 
-from helpers import sample_prediction
+from helpers import find_peaks_reference, sample_prediction
 from hypothesis import example, given
 from hypothesis import strategies as st
 import numpy as np
@@ -35,7 +35,6 @@ from rotor_monitor.offline.alarm_replay import AlarmReplay
 from rotor_monitor.offline.series import Cascade
 from rotor_monitor.offline.settings import ReplaySettings
 from rotor_monitor.records import ModesAtSpeed, SpeedSample, VibrationBlock
-from scipy import signal
 
 START = 1_767_225_600 * NS
 FS = 10_000.0
@@ -98,21 +97,6 @@ def test_drift_pairs_the_peaks_the_numpy_masks_kept(peaks, orders, near_order, m
         np.testing.assert_array_equal(peaks_asked, kept)
 
 
-def _find_peaks_reference(freqs, spectrum, count, prominence_db, band):
-    """Return pick_peaks as written on scipy.signal.find_peaks, with its in-band mask."""
-    lo, hi = band
-    first = max(int(freqs.searchsorted(lo, side='left')) - 1, 0)
-    last = min(int(freqs.searchsorted(hi, side='right')) + 1, spectrum.size)
-    level = 10.0 * np.log10(np.maximum(spectrum[first:last], np.finfo(float).tiny))
-    idx, props = signal.find_peaks(level, prominence=prominence_db)
-    inside = (freqs[first:last][idx] >= lo) & (freqs[first:last][idx] <= hi)
-    idx = idx[inside][np.argsort(props['prominences'][inside])[::-1][:count]]
-    left, mid, right = level[idx - 1], level[idx], level[idx + 1]
-    denom = left - 2 * mid + right
-    shift = np.where(denom < 0, 0.5 * (left - right) / np.where(denom < 0, denom, -1.0), 0.0)
-    return freqs[first:last][idx] + shift * (freqs[1] - freqs[0]), spectrum[first:last][idx]
-
-
 @given(seed=st.integers(0, 2 ** 32 - 1), nperseg=st.sampled_from([16, 64, 256]),
        lo_bin=st.integers(0, 40), hi_bin=st.integers(1, 200), on_bin=st.booleans(),
        quantum=st.sampled_from([0.0, 0.5]), count=st.integers(0, 10))
@@ -129,7 +113,7 @@ def test_peaks_at_the_grid_ends_are_find_peaks_peaks(seed, nperseg, lo_bin, hi_b
     hi = float(freqs[hi_bin]) if on_bin and hi_bin < freqs.size else lo + (hi_bin + 0.6) * df
     band = (lo, hi)
     found, values = pick_peaks(freqs, spectrum, count, 3.0, band)
-    reference = _find_peaks_reference(freqs, spectrum, count, 3.0, band)
+    reference = find_peaks_reference(freqs, spectrum, count, 3.0, band)
     np.testing.assert_array_equal(found, reference[0])
     np.testing.assert_array_equal(values, reference[1])
     assert found.dtype == np.float64 and values.dtype == spectrum.dtype
@@ -149,7 +133,7 @@ def test_each_row_of_a_batch_is_find_peaks_peaks(seed, rows, plateau_row, spike)
     picked = pick_peaks_each(freqs, spectra, 6, 3.0, band)
     assert len(picked) == rows
     for row, (found, values) in zip(spectra, picked):
-        reference = _find_peaks_reference(freqs, row, 6, 3.0, band)
+        reference = find_peaks_reference(freqs, row, 6, 3.0, band)
         np.testing.assert_array_equal(found, reference[0])
         np.testing.assert_array_equal(values, reference[1])
 

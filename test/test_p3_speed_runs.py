@@ -20,7 +20,7 @@ from rotor_monitor.alarms import CriticalSpeedConfig
 from rotor_monitor.analysis.comparator import Comparator, ComparatorConfig
 from rotor_monitor.ingest.block_assembler import BlockAssembler
 from rotor_monitor.ingest.pump import IngestPump
-from rotor_monitor.ingest.source_base import Source
+from rotor_monitor.ingest.source_base import MemorySource
 from rotor_monitor.offline.alarm_replay import AlarmReplay
 from rotor_monitor.offline.gate import InputGate
 from rotor_monitor.offline.settings import ReplaySettings
@@ -164,25 +164,6 @@ def steady_recording(n=2000, rpm=1000.0, ramp_rpm_s=5.0):
     return items
 
 
-class _Listed(Source):
-    """A replay Source over (recording time ns, item) pairs in memory."""
-
-    name = 'records in memory'
-    replay = True
-
-    def __init__(self, items):
-        super().__init__()
-        self.items = iter(items)
-
-    def recv(self, timeout=None):
-        item = next(self.items, None)
-        if item is None:
-            self.finished = True
-            return None
-        self.time_ns = item[0]
-        return item[1]
-
-
 def test_the_pump_hands_on_runs_and_the_comparator_takes_most_of_them_whole(monkeypatch):
     """
     A 100 Hz run-up through a pump with on_speeds: same result, most samples in runs taken whole.
@@ -203,7 +184,8 @@ def test_the_pump_hands_on_runs_and_the_comparator_takes_most_of_them_whole(monk
         alarms, gate = replay_side(criticals, CriticalSpeedConfig())
         speed, vibration, clock, speeds = gate.callbacks(alarms.on_speed, alarms.on_vibration,
                                                          alarms.on_time, alarms.on_speeds)
-        pump = IngestPump(lambda: _Listed(items), BlockAssembler(make_codec()), speed, vibration,
+        pump = IngestPump(lambda: MemorySource(items), BlockAssembler(make_codec()), speed,
+                          vibration,
                           on_time=clock, on_speeds=speeds if batched else None)
         while pump.step(timeout=0.0, batch=97):
             pass

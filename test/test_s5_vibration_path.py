@@ -12,7 +12,7 @@ segments it shows, and only those computed.
 from dataclasses import replace
 import math
 
-from helpers import sample_prediction
+from helpers import find_peaks_reference, sample_prediction
 import numpy as np
 import pytest
 from rotor_model.units import NS
@@ -195,21 +195,6 @@ def test_block_checks_find_each_problem_in_its_channel():
     assert empty.bad.tolist() == [True, True] and empty.samples.shape == (0, 2)
 
 
-def _find_peaks_reference(freqs, spectrum, count, prominence_db, band):
-    """pick_peaks as written on scipy.signal.find_peaks (the definition it keeps)."""
-    lo, hi = band
-    first = max(int(freqs.searchsorted(lo, side='left')) - 1, 0)
-    last = min(int(freqs.searchsorted(hi, side='right')) + 1, spectrum.size)
-    level = 10.0 * np.log10(np.maximum(spectrum[first:last], np.finfo(float).tiny))
-    idx, props = signal.find_peaks(level, prominence=prominence_db)
-    inside = (freqs[first:last][idx] >= lo) & (freqs[first:last][idx] <= hi)
-    idx = idx[inside][np.argsort(props['prominences'][inside])[::-1][:count]]
-    left, mid, right = level[idx - 1], level[idx], level[idx + 1]
-    denom = left - 2 * mid + right
-    shift = np.where(denom < 0, 0.5 * (left - right) / np.where(denom < 0, denom, -1.0), 0.0)
-    return freqs[first:last][idx] + shift * (freqs[1] - freqs[0]), spectrum[first:last][idx]
-
-
 @pytest.mark.parametrize('quantum', [0.0, 0.5])
 def test_peaks_are_find_peaks_peaks(quantum):
     rng = np.random.default_rng(4)
@@ -221,7 +206,7 @@ def test_peaks_are_find_peaks_peaks(quantum):
         if quantum:
             spectrum = np.round(spectrum / quantum) * quantum  # plateaus and zeros
         found, values = pick_peaks(freqs, spectrum, 8, 6.0, (10.0, 1000.0))
-        reference = _find_peaks_reference(freqs, spectrum, 8, 6.0, (10.0, 1000.0))
+        reference = find_peaks_reference(freqs, spectrum, 8, 6.0, (10.0, 1000.0))
         np.testing.assert_array_equal(found, reference[0])
         np.testing.assert_array_equal(values, reference[1])
         df = freqs[1] - freqs[0]

@@ -7,7 +7,7 @@ See :mod:`rotor_monitor.ingest.sources` for the implementations and
 from __future__ import annotations
 
 import abc
-from collections.abc import Generator, Iterator
+from collections.abc import Generator, Iterable, Iterator
 import os
 from pathlib import Path
 import time
@@ -164,4 +164,30 @@ class ReplaySource(Source):
             return None
         self._pending = None
         self.time_ns = time_ns
+        return item
+
+
+class MemorySource(Source):
+    """
+    A replay source over (recording time ns, item) pairs already in memory, as fast as read.
+
+    For records built or read beforehand (benches, tests, an API user's own
+    records): the pump sees them as it would see a recording.
+    """
+
+    replay = True
+
+    def __init__(self, items: Iterable[tuple[int, SourceItem]],
+                 name: str = 'records in memory') -> None:
+        super().__init__()
+        self.name = name
+        self._items = iter(items)
+
+    def recv(self, timeout: float | None = None) -> SourceItem | None:
+        """Return the next item (None at the end, which finishes the source)."""
+        pair = next(self._items, None)
+        if pair is None:
+            self.finished = True
+            return None
+        self.time_ns, item = pair
         return item
