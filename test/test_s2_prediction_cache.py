@@ -10,6 +10,7 @@ import logging
 import multiprocessing
 import os
 from pathlib import Path
+import time
 
 import numpy as np
 import pytest
@@ -219,22 +220,36 @@ def test_concurrent_writers_leave_one_file_that_always_loads(cache, caplog):
     assert loaded and [p.name for p in cache.iterdir()] == [path.name]   # no temporary left
 
 
-def test_a_write_killed_midway_leaves_nothing_that_loads(cache, monkeypatch):
-    """A process killed before the rename leaves only a temporary file, never read."""
+def test_a_write_interrupted_midway_leaves_nothing(cache, monkeypatch):
+    """Ctrl-C before the rename: no file under the real name, and no temporary one."""
     prediction = as_received(compute_prediction(load_config(TINY_RIG), n_modes=N_MODES))
     parts = {'kind': 'test', 'n_modes': N_MODES}
 
-    def killed(fd):
+    def interrupted(fd):
         raise KeyboardInterrupt
-    monkeypatch.setattr(os, 'fsync', killed)
+    monkeypatch.setattr(os, 'fsync', interrupted)
     with pytest.raises(KeyboardInterrupt):
         prediction_cache.cached_prediction(parts, lambda: prediction)
     monkeypatch.undo()
     monkeypatch.setenv(prediction_cache.CACHE_ENV, str(cache))
-    assert not list(cache.glob('*.json')) and len(list(cache.glob('.*.tmp'))) == 1
+    assert not list(cache.glob('*.json')) and not list(cache.glob('.*.tmp'))
     again, origin = prediction_cache.cached_prediction(parts, lambda: prediction)
     assert origin['source'] == 'solved'
     assert prediction_cache.cached_prediction(parts, lambda: prediction)[1]['source'] == 'cache'
+
+
+def test_a_killed_writers_temporary_file_is_swept_by_a_later_write(cache):
+    """A temporary file an hour old (a SIGKILLed writer's) goes; a fresh one (a writer's) stays."""
+    cache.mkdir(parents=True)
+    stale, fresh = cache / '.abc.killed.tmp', cache / '.abc.writing.tmp'
+    for path in (stale, fresh):
+        path.write_text('{"half')
+    old = time.time() - prediction_cache.STALE_TMP_S - 60.0
+    os.utime(stale, (old, old))
+    prediction = as_received(compute_prediction(load_config(TINY_RIG), n_modes=N_MODES))
+    prediction_cache.cached_prediction({'kind': 'test', 'n_modes': N_MODES}, lambda: prediction)
+    assert not stale.exists() and fresh.exists()
+    assert len(list(cache.glob('*.json'))) == 1
 
 
 def test_a_disabled_cache_never_writes(tmp_path, monkeypatch, solves):

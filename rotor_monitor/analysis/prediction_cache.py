@@ -17,7 +17,9 @@ per question:
   own decoder on load. No pickle: a file only carries numbers and strings;
 * a file is written to a temporary name in the same folder and renamed
   (``os.replace``): concurrent workers and a killed run never leave a half
-  file under the real name; a file that does not load (damaged, another
+  file under the real name (an interrupted write removes its temporary file;
+  one a killed process left is removed by a later write once it is
+  STALE_TMP_S old); a file that does not load (damaged, another
   format, another version) is ignored with one warning and solved again.
 
 Where: ``$ROTOR_MONITOR_CACHE_DIR`` if set, else
@@ -62,6 +64,8 @@ MODEL_SOURCES = (
     'rotor_monitor.ros.prediction_encoding',
     'rotor_monitor.ros.messages',
 )
+# A temporary file older than this (s) is a killed writer's: a write takes milliseconds.
+STALE_TMP_S = 3600.0
 
 
 def cache_dir() -> Optional[Path]:
@@ -186,11 +190,23 @@ def _load(path: Path, parts: dict[str, Any]) -> Optional[Prediction]:
         return None
 
 
+def _sweep(directory: Path) -> None:
+    """Remove the temporary files of killed writers from ``directory`` (older than STALE_TMP_S)."""
+    limit = time.time() - STALE_TMP_S
+    for tmp in directory.glob('.*.tmp'):
+        try:
+            if tmp.stat().st_mtime < limit:
+                tmp.unlink()
+        except OSError:
+            pass  # swept by another process meanwhile, or not ours to remove
+
+
 def _store(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (temporary file + rename); warn when it cannot."""
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
+        _sweep(path.parent)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.stem}.', suffix='.tmp')
         with os.fdopen(fd, 'w', encoding='utf-8') as out:
             out.write(text)
@@ -198,10 +214,12 @@ def _store(path: Path, text: str) -> None:
             os.fsync(out.fileno())
         os.chmod(tmp, 0o644)   # mkstemp's 0600 would hide a shared cache from other users
         os.replace(tmp, path)
+        tmp = None
     except OSError as err:
         log.warning('prediction cache %s: not written (%s); set %s=off to stop caching',
                     path, err, CACHE_ENV)
-        if tmp is not None:
+    finally:
+        if tmp is not None:  # failed or interrupted (Ctrl-C) before the rename
             Path(tmp).unlink(missing_ok=True)
 
 
