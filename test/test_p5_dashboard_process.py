@@ -28,8 +28,9 @@ from rotor_monitor.views.dashboard_feed import DecimatedSignal, shown, signal_de
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-# In a fresh interpreter: the forked replay, whether Rerun got loaded, a bad rerun_path,
-# then the replay logging in its own process (which loads Rerun).
+# In a fresh interpreter: the forked replay, whether Rerun got loaded, a bad rerun_path
+# (refused before the replay starts), then the replay logging in its own process (which
+# loads Rerun).
 SCRIPT = r"""
 import json, sys
 from rotor_model.errors import RotorModelError
@@ -80,8 +81,8 @@ def test_forked_rrd_holds_what_the_main_process_writes_and_rerun_stays_out(tmp_p
     assert done.returncode == 0, done.stderr[-3000:]
     report = json.loads(done.stdout.strip().splitlines()[-1])
     assert report['rerun_loaded'] is False
-    assert report['error'].startswith(f'replay dashboard process failed: rerun_path {bad}: '
-                                      'the .rrd cannot be written'), report['error']
+    assert report['error'].startswith(f'rerun_path {bad}: the .rrd cannot be written (it is '
+                                      'a folder)'), report['error']
     want, got = _content(local), _content(forked)
     assert len(want) > 20 and {'/speed/xhd', '/signal/pb_y', '/spectrum/pb_y',
                                '/waterfall/time/pb_y', '/campbell/operating_point'} <= set(want)
@@ -157,6 +158,51 @@ def test_dashboard_process_that_failed_says_so(tmp_path, monkeypatch):
         process.log_now(ComparatorOutput())
     with pytest.raises(RotorModelError, match=r'^replay dashboard process failed: rerun_path '):
         process.close(timeout_s=30.0)
+
+
+# In a fresh interpreter: a replay whose dashboard process dies (os._exit) mid-run.
+DYING = r"""
+import json, os, sys
+from rotor_monitor.offline import dashboard_process
+from rotor_monitor.offline.replay import replay, ReplaySettings
+real = dashboard_process._local_view
+
+
+class Dying:
+    def __init__(self, view):
+        self.view, self.logged = view, 0
+
+    def log_now(self, record):
+        self.logged += 1
+        if self.logged == 10:
+            os._exit(3)  # as the OOM killer would end it
+        self.view.log_now(record)
+
+
+dashboard_process._local_view = lambda *args: Dying(real(*args))
+bag, config, rrd = sys.argv[1:]
+result = replay(bag, config, ReplaySettings(progress=False, rerun_path=rrd))
+print(json.dumps({'error': result.counters['rerun_error'], 'rrd': os.path.exists(rrd),
+                  'blocks': result.counters['comparator_blocks'],
+                  'resonances': len(result.resonances)}))
+"""
+
+
+@pytest.mark.slow
+def test_a_dashboard_process_that_dies_costs_the_rrd_only(tmp_path):
+    """The replay goes on: no partial .rrd left, the error in the counters and on stderr."""
+    simulator = RigSimulator(CONFIG, truth_perturb=0.05, sample_rate_hz=FS, seed=5)
+    bag = write_bag(tmp_path / 'bag', records(simulator.synthesize('runup:500:3300:12s')))
+    rrd = tmp_path / 'report' / 'replay.rrd'
+    done = subprocess.run([sys.executable, '-c', DYING, str(bag), CONFIG, str(rrd)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report['error'].startswith('replay dashboard process failed: it ended without '
+                                      'finishing the .rrd'), report
+    assert report['rrd'] is False and not rrd.exists()
+    assert report['blocks'] >= 20 and report['resonances'] >= 1
+    assert f'{rrd} removed, the replay goes on without it' in done.stderr
 
 
 def _failing_view(path, prediction, options):

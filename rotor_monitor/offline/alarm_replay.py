@@ -9,11 +9,13 @@ against speed, the overall levels and, optionally, the dashboard .rrd.
 """
 from dataclasses import replace
 from functools import partial
+import logging
 import math
 from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
+from rotor_model.errors import RotorModelError
 from rotor_model.units import NS
 from rotor_monitor.analysis.comparator import Comparator, ComparatorOutput
 from rotor_monitor.analysis.resonance import identify
@@ -27,6 +29,8 @@ from rotor_monitor.offline.series import Cascade, Coverage, DecimatedSeries
 from rotor_monitor.offline.settings import ReplaySettings, top_rpm, tracked_orders
 from rotor_monitor.records import AlarmEvent, Prediction, SpeedSample, VibrationBlock
 from rotor_monitor.views.dashboard_feed import DECIMATE_HZ, DecimatedSignal, signal_decimation
+
+log = logging.getLogger(__name__)
 
 MAX_EVENTS = 20000
 # Clock ticks run over a silence in the recording at most this long (s); the rest of a longer
@@ -136,7 +140,8 @@ class AlarmReplay:
 
     ``events`` the first MAX_EVENTS AlarmEvents (``events_dropped`` the
     rest); ``ticks_skipped`` silences longer than MAX_TICK_CATCHUP_S whose
-    ticks were skipped; ``rerun_dropped`` records the .rrd dropped.
+    ticks were skipped; ``rerun_dropped`` records the .rrd dropped;
+    ``rerun_error`` why the .rrd was not written ('' when it was).
     """
 
     def __init__(self, prediction: Prediction, settings: ReplaySettings):
@@ -169,6 +174,8 @@ class AlarmReplay:
         self._next_block_ns: Optional[int] = None
         self._last_speed_ns: Optional[int] = None
         self.rerun_dropped = 0
+        self.rerun_error = ''
+        self._rerun_path = settings.rerun_path
         self._dashboard = _Dashboard(settings.rerun_path, prediction, settings.parallel) \
             if settings.rerun_path else None
 
@@ -332,10 +339,22 @@ class AlarmReplay:
                 return
 
     def close(self) -> None:
-        """Finish the .rrd, if any (log what is pending, flush, close)."""
-        if self._dashboard is not None:
-            self.rerun_dropped = self._dashboard.close()
-            self._dashboard = None
+        """
+        Finish the .rrd, if any (log what is pending, flush, close).
+
+        A .rrd whose writer failed (the dashboard process died) is removed and
+        ``rerun_error`` says why: the replay and its report do not need it, and
+        a partial file would look like the whole run.
+        """
+        dashboard, self._dashboard = self._dashboard, None
+        if dashboard is None:
+            return
+        try:
+            self.rerun_dropped = dashboard.close()
+        except RotorModelError as err:
+            self.rerun_error = str(err)
+            Path(self._rerun_path).unlink(missing_ok=True)
+            log.error('%s; %s removed, the replay goes on without it', err, self._rerun_path)
 
     def result(self, *, prediction: Prediction, orders: OrderPart, provenance: dict[str, Any],
                counters: dict[str, Any], wall_s: float) -> ReplayResult:

@@ -156,17 +156,36 @@ class DashboardProcess:
         self.dropped = value
 
 
+def check_rrd_path(path: str) -> None:
+    """
+    Raise RotorModelError unless a .rrd can be created at ``path`` (before any replay work).
+
+    A folder, or a folder without write permission, is refused at once: found
+    by the forked writer, it would only show once the whole recording had
+    been replayed.
+    """
+    target = os.path.abspath(path)
+    folder = os.path.dirname(target)
+    why = 'it is a folder' if os.path.isdir(target) else \
+        f'{folder} is not a writable folder' if not os.access(folder, os.W_OK | os.X_OK) else ''
+    if why:
+        raise RotorModelError(f'rerun_path {path}: the .rrd cannot be written ({why}); '
+                              'give a file path in a writable folder')
+
+
 def open_dashboard(path: str, prediction: Prediction, options: dict[str, Any],
                    parallel: bool) -> DashboardView:
     """
     Return a view saving the .rrd ``path``, ``prediction`` logged: forked when ``parallel``.
 
-    ``options`` the RerunView keywords. Where no process can be forked
+    ``options`` the RerunView keywords; a ``path`` where no .rrd can be
+    written raises RotorModelError (:func:`check_rrd_path`). Where no process can be forked
     (platform, limits), or not ``parallel``, the view logs in this process:
     the same .rrd. So it does where Rerun is loaded already: its import
     starts threads, and a forked child has none of them (a Rust lock held
     by one would never be released).
     """
+    check_rrd_path(path)
     if parallel and can_fork() and 'rerun_bindings' not in sys.modules:
         try:
             return DashboardProcess(path, prediction, options)

@@ -251,6 +251,7 @@ def _counters(pump: IngestPump, opener: RecordingOpener, part: OrderPart, alarms
             'events_dropped': alarms.events_dropped,
             'stale_at_end': [s.source for s in comparator.statuses() if s.level == STALE],
             'rerun_dropped': alarms.rerun_dropped,
+            'rerun_error': alarms.rerun_error,
             'processes': 2 if two_processes else 1,
             'order_process_error': order_error,
             'rejected': gate.totals(),
