@@ -22,7 +22,7 @@ from typing import Any, Protocol
 
 from rotor_model.errors import RotorModelError
 from rotor_monitor.analysis.comparator import ComparatorOutput
-from rotor_monitor.offline.order_replay import _end_with_parent, can_fork
+from rotor_monitor.offline.forking import can_fork, end_with_parent
 from rotor_monitor.records import Prediction
 from rotor_monitor.views.dashboard_feed import MAX_FREQ_HZ, shown
 
@@ -50,7 +50,7 @@ def _dashboard_worker(conn, path, prediction, options, parent_pid):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP)  # held by the parent over the fork
-    _end_with_parent(parent_pid)
+    end_with_parent(parent_pid)
     try:
         view = _local_view(path, prediction, options)
         while (records := conn.recv()) is not None:

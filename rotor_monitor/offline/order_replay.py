@@ -6,7 +6,6 @@ the speed statistics; it needs nothing of the alarm side, so
 :class:`OrderProcess` can run it in a second process that reads the
 recording itself and sends its :class:`OrderPart` back through a pipe.
 """
-import ctypes
 from dataclasses import dataclass
 import math
 import multiprocessing
@@ -21,6 +20,7 @@ from rotor_monitor.alarms import SensorHealthMonitor
 from rotor_monitor.analysis.order_store import OrderSpectrumStore, OrderTrackStore, SpeedBins
 from rotor_monitor.analysis.order_tracking import OrderPoint, OrderTracker, OrderTrackerOutput
 from rotor_monitor.ingest.can_codec import RigCodec
+from rotor_monitor.offline.forking import end_with_parent
 from rotor_monitor.offline.gate import InputGate
 from rotor_monitor.offline.reading import recording_pump, RecordingOpener
 from rotor_monitor.offline.sensor_problems import SensorProblems
@@ -234,29 +234,13 @@ def _order_worker(conn, bag, codec, settings, orders, parent_pid):
     # Ctrl-C is the parent's to handle (it stops this process): no second traceback here.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _end_with_parent(parent_pid)
+    end_with_parent(parent_pid)
     try:
         conn.send(('ok', track_orders(bag, codec, settings, orders)))
     except Exception as err:  # noqa: B902 - any failure goes back to the parent as text
         conn.send(('error', f'{type(err).__name__}: {err}'))
     finally:
         conn.close()
-
-
-def _end_with_parent(parent_pid):
-    """Have the kernel SIGTERM this process when its parent dies (Linux; elsewhere nothing)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG: no orphan blocked on a pipe write
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != parent_pid:  # the parent died before the request took effect
-        os._exit(1)
-
-
-def can_fork() -> bool:
-    """Return whether this platform can fork the order process."""
-    return 'fork' in multiprocessing.get_all_start_methods()
 
 
 class OrderProcess:

@@ -66,9 +66,9 @@ from rotor_monitor.offline.alarm_replay import (
     RERUN_SPECTRUM_S,
     RERUN_WATERFALL_S,
 )
+from rotor_monitor.offline.forking import can_fork
 from rotor_monitor.offline.gate import InputGate
 from rotor_monitor.offline.order_replay import (
-    can_fork,
     OrderPart,
     OrderProcess,
     OrderReplay,

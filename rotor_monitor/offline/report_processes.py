@@ -19,7 +19,7 @@ import signal
 import traceback
 from typing import Optional, TYPE_CHECKING
 
-from rotor_monitor.offline.order_replay import can_fork
+from rotor_monitor.offline.forking import can_fork, end_with_parent
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -65,11 +65,12 @@ def _draw_pngs(result: 'ReplayResult', keys: list[str], draw: Draw,
     return out
 
 
-def _child(write_fd: int, result: 'ReplayResult', keys: list[str], draw: Draw,
-           png: Callable[['Figure'], str]) -> None:
+def _child(write_fd: int, parent_pid: int, result: 'ReplayResult', keys: list[str],
+           draw: Draw, png: Callable[['Figure'], str]) -> None:
     """In the forked child: draw ``keys``, send their PNGs, exit (never returns)."""
     code = 1
     try:
+        end_with_parent(parent_pid)
         # The parent's handlers (SIGTERM -> KeyboardInterrupt) are not the child's: the
         # parent kills it when it stops.
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -108,6 +109,7 @@ def figure_pngs(result: 'ReplayResult', keys: list[str], draw: Draw,
         return _draw_pngs(result, keys, draw, png)
     mine, theirs = split_keys(keys)
     read_fd, write_fd = os.pipe()
+    parent_pid = os.getpid()
     try:
         pid = os.fork()
     except OSError as err:  # no process to be had (limits): all here, same PNGs
@@ -117,7 +119,7 @@ def figure_pngs(result: 'ReplayResult', keys: list[str], draw: Draw,
         return _draw_pngs(result, keys, draw, png)
     if pid == 0:
         os.close(read_fd)
-        _child(write_fd, result, theirs, draw, png)
+        _child(write_fd, parent_pid, result, theirs, draw, png)
     os.close(write_fd)
     with os.fdopen(read_fd, 'rb') as stream:
         try:
